@@ -2,7 +2,7 @@
 
 What is measured, per held-out unit:
 
-1. Cut the gait cycles of every walk (:func:`fpca_robot.cycles.extract_cycles`: from a left
+1. Cut the gait cycles of every walk (:func:`fpca_robot.motion.cycles.extract_cycles`: from a left
    touch-down up to, not including, the next: the periodic convention).
 2. Fit the model (features, DTW to the medoid or linear time normalisation, ``s = 100``
    samples, 15 pose dims, 21 Fourier functions) on the other units.
@@ -33,14 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.cycles import extract_cycles
-from fpca_robot.features import FeatureSpec
-from fpca_robot.fpca import FPCA
-from fpca_robot.model import MotionModel, fit_arrays, make_basis
-from fpca_robot.motion import Motion
-from fpca_robot.posepca import PosePCA
-from fpca_robot.rotations import matrix_to_euler
+from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.posepca import PosePCA
+from fpca_robot.model.features import FeatureSpec
+from fpca_robot.model.motion_model import MotionModel, fit_arrays, make_basis
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.cycles import extract_cycles
+from fpca_robot.motion.motion import Motion
+from fpca_robot.motion.rotations import matrix_to_euler
 
 BANDAI = Path(__file__).resolve().parents[1].parent / "shared" / "mocap" / "bandai_dataset2"
 KS = (1, 3, 5)

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from _timing import best as best_of
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.cycles import find_gait_cycles
-from fpca_robot.kinematics import joint_positions
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.cycles import find_gait_cycles
+from fpca_robot.motion.kinematics import joint_positions
 
 REPEATS = 5
 

@@ -13,14 +13,14 @@ above 1 when we win: peer time / ours, or budget / ours, on wall time.
    criterion needs). Batches of ours and the peer's alternate and the ratio is the median
    of the per-pair ratios, so load from other processes hits both alike. BLAS threading
    changes the peer's time a lot at this size (thread start-up per call), so one pair
-   runs with BLAS on one thread, as :meth:`fpca_robot.model.MotionModel.fit` runs it
+   runs with BLAS on one thread, as :meth:`fpca_robot.model.motion_model.MotionModel.fit` runs it
    (``threadpoolctl``); the Fourier least-squares fit of the same samples is timed both
    ways too.
 2. **Whole fit** of the 46 clips of ``../shared/mocap/bandai_dataset2``: parsing every
-   file (:func:`fpca_robot.bvh.read_bvh`) and :meth:`MotionModel.fit` with its defaults,
+   file (:func:`fpca_robot.motion.bvh.read_bvh`) and :meth:`MotionModel.fit` with its defaults,
    against a budget of 1 s; the parse and fit parts on their own lines
    (``benchmarks/bench_model.py`` breaks the fit down further).
-3. **Synthesis** from the fitted model's :class:`fpca_robot.synthesis.Synthesizer`: one
+3. **Synthesis** from the fitted model's :class:`fpca_robot.model.synthesis.Synthesizer`: one
    100-frame clip in feature space (eq. 12 and the back-projection to joint rotation
    vectors) against a budget of 0.1 ms, and in reduced space; per frame against 1 us
    (the same budget over 100 frames); one frame at an arbitrary phase against the OP3's
@@ -43,12 +43,12 @@ import numpy as np
 from _timing import Row, Timing, budget_row, measure, paired, pipeline, run
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
-from fpca_robot.basis import FourierBasis
-from fpca_robot.bvh import read_bvh
-from fpca_robot.fpca import FPCA
-from fpca_robot.model import MotionModel
-from fpca_robot.motion import Motion
-from fpca_robot.synthesis import Synthesizer
+from fpca_robot.fda.basis import FourierBasis
+from fpca_robot.fda.fpca import FPCA
+from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.model.synthesis import Synthesizer
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.motion import Motion
 
 __all__ = ["MEASUREMENTS", "Row", "bandai_paths", "main"]
 

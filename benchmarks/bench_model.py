@@ -4,15 +4,16 @@
 breaks it down, on the wall clock and the CPU clock (:mod:`_timing`), medians over
 ``--repeat`` runs, with the load average (the cores are shared).
 
-1. **Parsing** (:func:`fpca_robot.bvh.read_bvh` on every clip), then its parts on the same
-   bytes: reading the files, the HIERARCHY (:func:`fpca_robot.bvh_hierarchy.parse_hierarchy`),
-   the MOTION numbers (``numpy.loadtxt``, as ``bvh.py`` reads them), Euler angles to
-   rotation matrices (:func:`fpca_robot.rotations.euler_to_matrix`) and the unit and
-   up-axis guess (:func:`fpca_robot.bvh_guess.guess_unit_and_up`). Two changes the parser
-   could make are timed against what it does now: the MOTION numbers read by pandas' C
-   reader with a one-space separator (the values checked equal to ``loadtxt``'s; only
-   where pandas is installed), and the HIERARCHY parsed once for clips that share it.
-2. **The fit's stages** as :meth:`fpca_robot.model.MotionModel.fit` runs them with its
+1. **Parsing** (:func:`fpca_robot.motion.bvh.read_bvh` on every clip), then its parts on the same
+   bytes: reading the files, the HIERARCHY
+   (:func:`fpca_robot.motion.bvh_hierarchy.parse_hierarchy`), the MOTION numbers (``numpy.loadtxt``,
+   as ``bvh.py`` reads them), Euler angles to rotation matrices
+   (:func:`fpca_robot.motion.rotations.euler_to_matrix`) and the unit and up-axis guess
+   (:func:`fpca_robot.motion.bvh_guess.guess_unit_and_up`). Two changes the parser could make are
+   timed against what it does now: the MOTION numbers read by pandas' C reader with a one-space
+   separator (the values checked equal to ``loadtxt``'s; only where pandas is installed), and the
+   HIERARCHY parsed once for clips that share it.
+2. **The fit's stages** as :meth:`fpca_robot.model.motion_model.MotionModel.fit` runs them with its
    defaults, one after the other on the parsed clips, with BLAS on one thread as the fit
    sets it: input checks, features, linear resampling to 100 samples, the medoid, DTW
    alignment to it, pose PCA to 15 dims, the Fourier fit (21 functions), FPCA. Then the
@@ -37,16 +38,16 @@ from _timing import Row, Timing, measure, paired, pipeline, run
 from bench_fpca import BANDAI, bandai_paths
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.bvh_guess import guess_unit_and_up
-from fpca_robot.bvh_hierarchy import parse_hierarchy
-from fpca_robot.dtw import align, medoid
-from fpca_robot.features import FeatureSpec
-from fpca_robot.fpca import FPCA
-from fpca_robot.model import MotionModel, check_motions, make_basis
-from fpca_robot.posepca import PosePCA
-from fpca_robot.resample import resample, sample_times
-from fpca_robot.rotations import euler_to_matrix
+from fpca_robot.fda.dtw import align, medoid
+from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.posepca import PosePCA
+from fpca_robot.fda.resample import resample, sample_times
+from fpca_robot.model.features import FeatureSpec
+from fpca_robot.model.motion_model import MotionModel, check_motions, make_basis
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.bvh_guess import guess_unit_and_up
+from fpca_robot.motion.bvh_hierarchy import parse_hierarchy
+from fpca_robot.motion.rotations import euler_to_matrix
 
 N_SAMPLES, N_BASIS, POSE_DIMS = 100, 21, 15
 _MOTION = re.compile(rb"^[ \t]*MOTION[ \t\r]*$", re.MULTILINE)

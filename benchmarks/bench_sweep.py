@@ -4,7 +4,7 @@ The model is fitted on the built-in demo family, as ``fpca-robot demo-data -o DI
 fpca-robot fit DIR/*.bvh -o m.npz`` does. Two measurements per job count, alternated so
 that load from other jobs on a shared machine falls on both alike:
 
-- ``points``: :func:`fpca_robot.sweep.run_sweep` in this process (the points only:
+- ``points``: :func:`fpca_robot.sweep.run.run_sweep` in this process (the points only:
   synthesis, retargeting, validation, worker start-up), with the CPU time of this process
   and its workers (a parallel run that does not gain wall time while the CPU time stays
   the same was waiting for cores taken by other jobs);
@@ -43,7 +43,7 @@ def _fit(folder: Path) -> Path:
 
 
 def _points(model: Path, grid: str, jobs: int, physics: bool) -> tuple[float, float]:
-    from fpca_robot.sweep import SweepOptions, parse_grid, run_sweep
+    from fpca_robot.sweep.run import SweepOptions, parse_grid, run_sweep
 
     def children() -> float:
         usage = resource.getrusage(resource.RUSAGE_CHILDREN)

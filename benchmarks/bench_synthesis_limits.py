@@ -3,7 +3,7 @@
 The robot model is fitted on the built-in demo walks (six cycles, retargeted onto the OP3
 with the map method and time scaling). For a 100-frame and a 1000-frame cycle (the
 training mean duration, at 100 / duration and 1000 / duration fps) it times
-:func:`fpca_robot.limits_qp.respect_limits` (constraint build, the feasibility test and,
+:func:`fpca_robot.model.limits_qp.respect_limits` (constraint build, the feasibility test and,
 when needed, daqp on a working set of rows) for requests drawn with
 ``|alpha_i| <= 5 sqrt(lambda_i)`` that the limits move, and for one already inside them
 (the mean motion, 30 % slower); the peer is quadprog (Goldfarb-Idnani, dense) on every
@@ -22,13 +22,13 @@ import numpy as np
 import quadprog
 from threadpoolctl import threadpool_limits
 
-from fpca_robot.demo_data import generate_family
+from fpca_robot.demo.family import generate_family
 from fpca_robot.errors import InfeasibleMotionError
-from fpca_robot.limit_constraints import build_constraints
-from fpca_robot.limits_qp import respect_limits
+from fpca_robot.model.limit_constraints import build_constraints
+from fpca_robot.model.limits_qp import respect_limits
+from fpca_robot.model.robot_model import RobotMotionModel
 from fpca_robot.retarget import retarget
-from fpca_robot.robot import load_robot
-from fpca_robot.robot_model import RobotMotionModel
+from fpca_robot.robot.config import load_robot
 
 
 def cpu_median(fn: Callable[[], object], repeats: int) -> float:

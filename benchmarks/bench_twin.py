@@ -25,15 +25,15 @@ import time
 
 import numpy as np
 
-from fpca_robot.demo_data import generate_family
-from fpca_robot.model import MotionModel
+from fpca_robot.demo.family import generate_family
+from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.model.synthesis import Synthesizer
 from fpca_robot.retarget import retarget
-from fpca_robot.robot import RobotConfig, load_robot
-from fpca_robot.synthesis import Synthesizer
+from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.twin.servo_twin import ServoTwin
 from hw.bus import DynamixelBus
 from hw.ports import EmulatedPortHandler
 from hw.streamer import StreamConfig, Streamer
-from hw.twin import ServoTwin
 from hw.units import ServoGroup
 
 

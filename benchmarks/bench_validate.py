@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 from _timing import best as best_of
 
-from fpca_robot.robot import load_robot
-from fpca_robot.trajectory import Trajectory, load_trajectory
-from fpca_robot.validate import prepare
-from sim import balance, kinematics, playback, render, torques
+from fpca_robot.robot.config import load_robot
+from fpca_robot.robot.trajectory import Trajectory, load_trajectory
+from fpca_robot.validation.stance import foot_stance
+from fpca_robot.validation.validate import prepare
+from sim import kinematics, playback, render, torques
 
 REPEATS = 3
 
@@ -64,7 +65,7 @@ def main() -> None:
     kin = best(lambda: kinematics.replay(prep.model, prep.qpos, contacts=True))
     print(f"kinematic replay + contacts: {kin / n * 1e6:.0f} us per frame "
           f"({period / (kin / n):.0f}x faster than the {period * 1000:.1f} ms frame period)")
-    stance = balance.foot_stance(rep, prep.t)
+    stance = foot_stance(rep, prep.t)
     inv = best(lambda: torques.joint_torques(prep.model, prep.qpos, prep.t, prep.joint_names,
                                              stance=stance))
     print(f"inverse dynamics: {inv / n * 1e6:.0f} us per frame "

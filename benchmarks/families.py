@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.model import MotionModel
+from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.motion.bvh import read_bvh
 
 BANDAI = Path(__file__).resolve().parents[1].parent / "shared" / "mocap" / "bandai_dataset2"
 FAMILIES = {"walk": "dataset-2_walk_normal_*.bvh", "run": "dataset-2_run_normal_*.bvh",

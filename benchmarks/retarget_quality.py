@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.demo_data import generate_clip
-from fpca_robot.motion import Motion
+from fpca_robot.demo.family import generate_clip
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget import retarget
-from fpca_robot.robot import RobotConfig, load_robot
-from fpca_robot.validate import validate_trajectory
+from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.validation.validate import validate_trajectory
 
 FAMILIES = ("walk", "jog", "shuffle", "upstairs")
 BANDAI = "bandai_dataset2/dataset-2_walk_normal_001.bvh"

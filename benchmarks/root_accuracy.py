@@ -4,9 +4,9 @@ For every Bandai clip (46) and CMU clip (3): ``root_error_m_per_m`` (mean horizo
 distance between estimated and true root, both starting at the true first position, per
 metre of true horizontal path) and ``max_root_error_m`` of
 
-- ``contact``: :func:`fpca_robot.rootest.estimate_motion_root` (rolling stance feet,
+- ``contact``: :func:`fpca_robot.motion.root_estimate.estimate_motion_root` (rolling stance feet,
   ballistic flights, per-footfall ground), with its defaults: contacts from the feet's
-  motion relative to the pelvis (:mod:`sim.relative_contacts`), no truth read;
+  motion relative to the pelvis (:mod:`fpca_robot.motion.relative_contacts`), no truth read;
 - ``truth-c``: the same with the contacts detected on the world foot paths along the
   clip's own root (``contacts="input root"``): the truth reaches the estimate through
   the contacts, for comparison;
@@ -18,7 +18,7 @@ metre of true horizontal path) and ``max_root_error_m`` of
   the joints themselves travel while their feet roll (it means nothing for flights);
 - ``r ds``: the rolling radius that makes both feet give the same root in double support
   (least squares over the double-support frames of the ``truth-c`` contacts), for comparison
-  with :data:`fpca_robot.rootest.HUMAN_ROLL_RADIUS_M`.
+  with :data:`fpca_robot.motion.root_estimate.HUMAN_ROLL_RADIUS_M`.
 
 Then min / median / max per family. ``--sweep`` instead prints the family medians of
 ``contact`` for a range of rolling radii; ``--contacts`` prints the family min / median /
@@ -36,18 +36,18 @@ from pathlib import Path
 
 import numpy as np
 
-from fpca_robot.bvh import read_bvh
-from fpca_robot.motion import Motion
-from fpca_robot.rootest import (
+from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.contacts import ContactParams
+from fpca_robot.motion.motion import Motion
+from fpca_robot.motion.rolling import rolling_steps
+from fpca_robot.motion.root import lowest_point_root, sole_offsets
+from fpca_robot.motion.root_estimate import (
     HUMAN_ROLL_RADIUS_M,
     estimate_motion_root,
     human_foot_points,
     human_foot_rotations,
     root_metrics,
 )
-from sim.contacts import ContactParams
-from sim.rolling import rolling_steps
-from sim.root import lowest_point_root, sole_offsets
 
 DEFAULT_MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap"
 

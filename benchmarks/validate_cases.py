@@ -19,9 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import validation_cases as cases  # noqa: E402
 
-from fpca_robot.robot import load_robot  # noqa: E402
-from fpca_robot.trajectory import Trajectory, load_trajectory  # noqa: E402
-from fpca_robot.validate import validate_trajectory  # noqa: E402
+from fpca_robot.robot.config import load_robot  # noqa: E402
+from fpca_robot.robot.trajectory import Trajectory, load_trajectory  # noqa: E402
+from fpca_robot.validation.validate import validate_trajectory  # noqa: E402
 
 
 def main(files: list[str]) -> None:

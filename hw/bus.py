@@ -354,8 +354,11 @@ class DynamixelBus:
 
     def reboot(self, servo_id: int) -> None:
         """Reboot one servo (clears a hardware-error shutdown; torque comes back off)."""
-        self._retry(servo_id, "reboot",
-                    lambda: (None, *self._call(self.packet.reboot, self.port, servo_id)))
+        def attempt() -> tuple[None, int, int]:
+            result, error = self._call(self.packet.reboot, self.port, servo_id)
+            return None, result, error
+
+        self._retry(servo_id, "reboot", attempt)
 
     # -- streaming ------------------------------------------------------------------------
     def write_goal_positions(self, ticks: NDArray[np.int64]) -> None:

@@ -3,7 +3,7 @@
 Every check returns a :class:`CheckResult`. This module holds the result type and the
 kinematic checks: joint position, velocity and acceleration limits (finite differences at
 the trajectory's own sample times), self-collision and floor penetration. Foot skating and
-the ZMP live in :mod:`sim.balance`, joint torques in :mod:`sim.torques`, physics playback
+the ZMP live in :mod:`sim.support`, joint torques in :mod:`sim.torques`, physics playback
 in :mod:`sim.playback`.
 
 Units: angles [rad], velocities [rad/s], accelerations [rad/s^2], lengths as each result's

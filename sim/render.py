@@ -258,7 +258,7 @@ def _temp_beside(path: Path) -> Iterator[Path]:
 
 def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
                  path: str | os.PathLike[str], *, fps: float | None = None,
-                 stance: ArrayLike | str | None = "auto", width: int = 640,
+                 stance: ArrayLike | None = None, width: int = 640,
                  height: int = 480,
                  camera: str | None = "track", shadows: bool = False,
                  progress: Progress | None = None) -> RenderStats:
@@ -270,9 +270,7 @@ def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
         t: sample times [s], shape (T,).
         path: output file; its suffix picks the format.
         fps: video frame rate [1/s]; default the samples' own rate (at most 60).
-        stance: stance flags per sample and foot, shape (T, F); ``"auto"``: detected
-            from the frames' foot sites (:func:`sim.balance.foot_stance`); ``None``: no
-            marks.
+        stance: stance flags per sample and foot, shape (T, F); ``None``: no marks.
         width: frame width [px] (even for mp4).
         height: frame height [px] (even for mp4).
         camera: model camera to film with (see :class:`FrameRenderer`).
@@ -296,15 +294,7 @@ def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
     if qp.ndim != 2 or qp.shape[1] != model.nq or ta.shape != (qp.shape[0],) or ta.size == 0:
         raise RenderError(f"qpos has shape {qp.shape} and t {ta.shape}; expected (T, "
                           f"{model.nq}) and (T,) with T >= 1")
-    if isinstance(stance, str):
-        if stance != "auto":
-            raise RenderError(f"stance {stance!r}: expected flags, 'auto' or None")
-        from sim.balance import foot_stance
-        from sim.kinematics import replay
-
-        st = foot_stance(replay(model, qp), ta) if ta.size > 1 else None
-    else:
-        st = None if stance is None else np.asarray(stance, dtype=bool)
+    st = None if stance is None else np.asarray(stance, dtype=bool)
     if st is not None and st.shape[0] != qp.shape[0]:
         raise RenderError(f"stance has {st.shape[0]} rows, expected {qp.shape[0]}")
     if fps is None:

@@ -13,7 +13,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from fpca_robot.robot import RobotConfig
+from fpca_robot.robot.config import RobotConfig
 from sim import model as sm
 
 FPS = 30.0

@@ -23,18 +23,18 @@ __all__ = ["build_parser", "main"]
 # Subcommand modules, in the order ``--help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
-    "demo_data_cmd",
-    "cycles_cmd",
-    "model_commands",
-    "plot_cmd",
-    "robot_cmd",
-    "retarget_cmd",
+    "demo_data",
+    "cycles",
+    "fit",
+    "plot",
+    "robot",
+    "retarget",
     "robot_synth",
-    "root_cmd",
-    "validate_cmd",
-    "sweep_cmd",
+    "root",
+    "validate",
+    "sweep",
     "mock_bus",
-    "hw_commands",
+    "play",
 )
 
 _EPILOG = """\

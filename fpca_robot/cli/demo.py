@@ -12,7 +12,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from fpca_robot.cli._common import int_at_least
+from fpca_robot.cli.common import int_at_least
 
 __all__ = ["format_summary", "register", "run_demo_command"]
 
@@ -212,7 +212,7 @@ def format_summary(s: dict[str, Any]) -> str:
 
 def run_demo_command(args: argparse.Namespace) -> int:
     """Run the pipeline with a progress display and print the summary."""
-    from fpca_robot.pipeline import STEPS, DemoHooks, DemoInterrupted, DemoOptions, run_demo
+    from fpca_robot.demo.pipeline import STEPS, DemoHooks, DemoInterrupted, DemoOptions, run_demo
 
     options = DemoOptions(out_dir=Path(args.output), seed=args.seed, robot=args.robot,
                           video=not args.no_video, stream=not args.no_stream,

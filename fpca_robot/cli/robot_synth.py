@@ -1,10 +1,10 @@
 """``fpca-robot robot-fit`` and ``robot-synth``: a model of robot trajectories, limit-aware.
 
-``robot-fit`` fits a :class:`~fpca_robot.robot_model.RobotMotionModel` on robot trajectory
+``robot-fit`` fits a :class:`~fpca_robot.model.robot_model.RobotMotionModel` on robot trajectory
 files (from ``fpca-robot retarget``, one gait cycle each for the Fourier basis).
 ``robot-synth`` synthesizes a robot trajectory from it; with ``--respect-limits`` the
 coefficients are the nearest ones whose motion stays inside the robot's position and
-velocity limits (:func:`~fpca_robot.limits_qp.respect_limits`).
+velocity limits (:func:`~fpca_robot.model.limits_qp.respect_limits`).
 
 The ``synth`` command reuses this module: :func:`add_robot_options` adds ``--robot``,
 ``--respect-limits``, ``--metric`` and ``--n-check`` to its parser, and when
@@ -21,12 +21,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fpca_robot.cli._common import BASIS_KINDS, expand_folders, parse_floats
+from fpca_robot.cli.common import BASIS_KINDS, expand_folders, parse_floats
 
 __all__ = ["add_robot_options", "register", "run_robot_fit", "run_robot_synth", "wants_robot"]
 
 METRICS = ("l2", "mahalanobis")
-"""The metrics of :func:`fpca_robot.limits_qp.respect_limits` (kept here so that building
+"""The metrics of :func:`fpca_robot.model.limits_qp.respect_limits` (kept here so that building
 the command line does not import the numerical modules)."""
 
 _FIT_EPILOG = """\
@@ -138,10 +138,10 @@ def _output_check(q: Any, fps: float, lo: Any, hi: Any, vel: Any,
 def run_robot_synth(args: argparse.Namespace) -> int:
     """Synthesize a robot trajectory from a robot model (``robot-synth``, ``synth --robot``)."""
     from fpca_robot.errors import SynthesisError
-    from fpca_robot.limits_qp import respect_limits
-    from fpca_robot.robot import load_robot
-    from fpca_robot.robot_model import RobotMotionModel
-    from fpca_robot.trajectory import Trajectory, save_trajectory
+    from fpca_robot.model.limits_qp import respect_limits
+    from fpca_robot.model.robot_model import RobotMotionModel
+    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot.trajectory import Trajectory, save_trajectory
 
     if Path(args.output).suffix.lower() != ".npz":
         raise SynthesisError(f"output {args.output}: a robot trajectory is written as .npz")
@@ -195,9 +195,9 @@ def run_robot_fit(args: argparse.Namespace) -> int:
     """Load the trajectories, fit, save, report."""
     from tqdm import tqdm
 
-    from fpca_robot.robot import load_robot
-    from fpca_robot.robot_model import RobotMotionModel
-    from fpca_robot.trajectory import load_trajectory
+    from fpca_robot.model.robot_model import RobotMotionModel
+    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot.trajectory import load_trajectory
 
     paths = _traj_paths(args.trajectories)
     with tqdm(paths, desc="loading trajectories", unit="file", file=sys.stderr,

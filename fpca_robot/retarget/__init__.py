@@ -1,4 +1,4 @@
-"""Retargeting: human :class:`~fpca_robot.motion.Motion` to a robot trajectory.
+"""Retargeting: human :class:`~fpca_robot.motion.motion.Motion` to a robot trajectory.
 
 Two methods, both calibrated against the human's neutral pose
 (:mod:`~fpca_robot.retarget.calibration`):
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.motion import Motion
+from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import Calibration
 from fpca_robot.retarget.clearance import (
     clear_arms,
@@ -59,8 +59,8 @@ from fpca_robot.retarget.mapping import map_angles
 from fpca_robot.retarget.root import root_path
 from fpca_robot.retarget.smoothing import acceleration_bounds, close_cycle, limit_acceleration
 from fpca_robot.retarget.torque_scale import MAX_SLOWDOWN, torque_time_scale
-from fpca_robot.robot import RobotConfig
-from fpca_robot.trajectory import Trajectory
+from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["METHODS", "RetargetResult", "joint_limits", "retarget"]
 

@@ -30,9 +30,9 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.kinematics import global_transforms, up_index
-from fpca_robot.motion import Motion, Skeleton
-from fpca_robot.skeletons import detect_convention, role_indices
+from fpca_robot.motion.kinematics import global_transforms, up_index
+from fpca_robot.motion.motion import Motion, Skeleton
+from fpca_robot.motion.skeletons import detect_convention, role_indices
 
 __all__ = ["BODY_TO_ROBOT", "Calibration", "calibrate", "segment_rotations", "upright_problem"]
 
@@ -60,7 +60,7 @@ class Calibration:
     """A skeleton's neutral-pose calibration.
 
     Attributes:
-        convention: the skeleton's naming convention (see :mod:`fpca_robot.skeletons`).
+        convention: the skeleton's naming convention (see :mod:`fpca_robot.motion.skeletons`).
         roles: ``{role: joint index}``.
         rest_mode: ``"offsets"`` (the zero-rotation pose is upright) or ``"mean-pose"``
             (axis-aligned snap of the clip's mean local rotations).

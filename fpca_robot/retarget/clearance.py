@@ -33,7 +33,7 @@ from fpca_robot.errors import RetargetError
 from fpca_robot.retarget.calibration import Calibration
 from fpca_robot.retarget.ik import FootTargets, RobotLegs
 from fpca_robot.retarget.legs import body_depth
-from fpca_robot.robot import RobotConfig
+from fpca_robot.robot.config import RobotConfig
 
 __all__ = ["ArmClearance", "clear_arms", "foot_outline", "required_separation",
            "separate_feet"]

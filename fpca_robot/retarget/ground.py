@@ -25,12 +25,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.kinematics import global_transforms, up_index
-from fpca_robot.motion import Motion
+from fpca_robot.motion.kinematics import global_transforms, up_index
+from fpca_robot.motion.motion import Motion
+from fpca_robot.motion.rotations import quat_to_matrix
 from fpca_robot.retarget.calibration import Calibration
 from fpca_robot.retarget.ik import RobotLegs
 from fpca_robot.retarget.legs import legs_fk
-from fpca_robot.rotations import quat_to_matrix
 
 __all__ = ["DEADBAND", "SoleBoxes", "ground_clearance", "root_heights", "sole_boxes",
            "sole_corners"]

@@ -29,11 +29,11 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.kinematics import global_transforms, up_index
-from fpca_robot.motion import Motion
+from fpca_robot.motion.kinematics import global_transforms, up_index
+from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import BODY_TO_ROBOT, Calibration, segment_rotations
 from fpca_robot.retarget.legs import LegChain, leg_chain, legs_fk, solve_legs
-from fpca_robot.robot import RobotConfig
+from fpca_robot.robot.config import RobotConfig
 
 __all__ = ["BODY_TO_ROBOT", "SOLVERS", "FootTargets", "RobotLegs", "flat_foot_correction",
            "foot_errors", "foot_targets", "load_fixed_base", "robot_legs", "solve_ik"]

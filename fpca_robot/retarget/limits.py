@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from fpca_robot.errors import RetargetError
 from fpca_robot.retarget.smoothing import second_difference
-from fpca_robot.trajectory import Trajectory
+from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["JointLimits", "LimitReport", "apply_limits", "periodic_length", "retime",
            "retime_periodic", "retime_trajectory", "velocity_ratio"]

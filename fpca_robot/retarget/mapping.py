@@ -26,9 +26,9 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.motion import Motion
+from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import Calibration, calibrate, segment_rotations
-from fpca_robot.robot import MapEntry, RobotConfig
+from fpca_robot.robot.config import MapEntry, RobotConfig
 
 __all__ = ["JointGroup", "map_angles", "plan_groups"]
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from fpca_robot.kinematics import global_transforms, to_y_up_metres
-from fpca_robot.motion import Motion
+from fpca_robot.motion.kinematics import global_transforms, to_y_up_metres
+from fpca_robot.motion.motion import Motion
+from fpca_robot.motion.rotations import matrix_to_quat, quat_continuity
 from fpca_robot.retarget.calibration import BODY_TO_ROBOT, Calibration
-from fpca_robot.rotations import matrix_to_quat, quat_continuity
 
 __all__ = ["root_path"]
 

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter1d
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.robot import RobotConfig
+from fpca_robot.robot.config import RobotConfig
 
 __all__ = ["SIGMA_LADDER_S", "Smoothing", "acceleration_bounds", "close_cycle",
            "limit_acceleration", "second_difference"]

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from fpca_robot.errors import RetargetError
-from fpca_robot.robot import RobotConfig
-from fpca_robot.trajectory import Trajectory
+from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["MAX_SLOWDOWN", "PeakTorque", "TorqueScaling", "peak_torque", "torque_time_scale"]
 
@@ -99,12 +99,13 @@ def peak_torque(robot: RobotConfig, traj: Trajectory) -> PeakTorque:
         ConfigError: the config names no scene.
         TrajectoryFileError: the trajectory's joints are not the robot's.
     """
-    from fpca_robot.validate import prepare
-    from sim import balance, kinematics, torques
+    from fpca_robot.validation.stance import foot_stance
+    from fpca_robot.validation.validate import prepare
+    from sim import kinematics, torques
 
     prep = prepare(robot, traj, where="<retargeted trajectory>")
     rep = kinematics.replay(prep.model, prep.qpos, contacts=True)
-    stance = balance.foot_stance(rep, prep.t)
+    stance = foot_stance(rep, prep.t)
     tau = torques.joint_torque_terms(prep.model, prep.qpos, prep.t, prep.joint_names,
                                      stance=stance).torque
     limit = np.broadcast_to(robot.torque_limits(), (tau.shape[1],))

@@ -1,0 +1,102 @@
+"""Helpers shared by the subcommand modules: input files, argument types, JSON values.
+
+Imports stay light (standard library only), so building the command line does not load
+the numerical modules.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BASIS_KINDS", "expand_folders", "finite_json", "int_at_least", "parse_floats"]
+
+BASIS_KINDS = ("fourier", "bspline")
+"""The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
+here so that building the command line does not import the numerical modules)."""
+
+
+def expand_folders(items: list[str], suffix: str,
+                   empty: Callable[[Path], Exception]) -> list[Path]:
+    """The files named on the command line, a folder standing for its ``*suffix`` files.
+
+    Args:
+        items: file or folder names, in command-line order.
+        suffix: file ending a folder is searched for, with the dot (``".bvh"``).
+        empty: the exception to raise for a folder holding no such file (given the folder).
+
+    Returns:
+        The paths: files as given, each folder's matching files sorted by name in its
+        place. Files are not checked here (their readers report a missing one).
+    """
+    out: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(p.glob(f"*{suffix}"))
+            if not found:
+                raise empty(p)
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+def int_at_least(minimum: int, what: str) -> Callable[[str], int]:
+    """An argparse ``type`` reading an integer of at least ``minimum``.
+
+    Args:
+        minimum: the smallest value accepted.
+        what: the end of the error message, e.g. ``"number of loops (1 or more)"``: a bad
+            value is refused as ``'<text>' is not a <what>``.
+    """
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {what}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {what}")
+        return value
+
+    return parse
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    """The numbers of a comma-separated list such as ``"1.5,-0.5"`` (empty items skipped).
+
+    Args:
+        text: the list as given.
+        what: what it is, starting the error message (``"--coef"``).
+
+    Raises:
+        SynthesisError: an item is not a number, or there is none.
+    """
+    from fpca_robot.errors import SynthesisError
+
+    try:
+        values = [float(v) for v in text.split(",") if v.strip() != ""]
+    except ValueError:
+        raise SynthesisError(f"{what} {text!r}: expected comma-separated numbers") from None
+    if not values:
+        raise SynthesisError(f"{what} {text!r}: no numbers")
+    return values
+
+
+def finite_json(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by ``None`` (JSON has no inf/NaN).
+
+    Dicts and lists (tuples become lists) are copied recursively; other values are
+    returned as they are.
+    """
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    return value

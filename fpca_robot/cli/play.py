@@ -1,0 +1,255 @@
+"""``fpca-robot scan`` and ``fpca-robot play``: the servo bus from the command line.
+
+``scan`` lists the servos on a port (IDs, models, firmware, position limits, hardware
+errors). ``play`` streams a robot trajectory (``.npz``: ``t``, ``q``, ``joint_names``) to
+the robot's servos at a fixed rate, on a real port or on the emulator (``--mock``), with a
+safe start and stop, and reports timing statistics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fpca_robot.cli.common import int_at_least
+from fpca_robot.errors import TrajectoryFileError
+
+__all__ = ["register", "run_play", "run_scan"]
+
+_SCAN_EPILOG = """\
+examples:
+  fpca-robot scan --port /dev/ttyUSB0                 servos at 2 Mbps (the OP3's rate)
+  fpca-robot scan --port /dev/ttyUSB0 --baud 57600    factory-default servos
+  fpca-robot scan --port /dev/pts/3 --json            the emulator of 'fpca-robot mock-bus'
+"""
+
+_PLAY_EPILOG = """\
+examples:
+  fpca-robot play walk.npz --robot configs/op3.toml --mock
+  fpca-robot play walk.npz --robot configs/op3.toml --port /dev/ttyUSB0 --loop 3
+  fpca-robot play walk.npz --robot op3 --mock --rate 125 --stats-json stats.json
+
+The robot starts with a minimum-jerk move from its present pose to the first frame, at
+half of each joint's speed limit; every goal is clamped to the joint limits and to the
+speed limit per cycle, and a final guard refuses anything else. Ctrl-C or SIGTERM ramps
+to a hold (--on-stop hold, the default) or switches torque off (--on-stop torque_off);
+after a fault (hardware error, lost servo, tracking error) torque goes off. Exit status:
+0 completed, 2 bad input or a fault, 130 interrupted.
+"""
+
+_EXIT = {"completed": 0, "interrupted": 130, "terminated": 130}
+
+
+@contextmanager
+def _warnings_as_lines(command: str) -> Iterator[None]:
+    """Show warnings (USB latency timer, read-mode fallback) as one line each on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for w in caught:
+                print(f"fpca-robot {command}: warning: {w.message}", file=sys.stderr)
+
+
+def run_scan(args: argparse.Namespace) -> int:
+    """List the servos on a port."""
+    from hw.bus import ADDR, DynamixelBus, describe_hardware_error
+    from hw.errors import BusTimeoutError
+    from hw.units import CENTER_TICK, rad_per_tick
+
+    rows: list[dict[str, Any]] = []
+    with _warnings_as_lines("scan"), DynamixelBus(args.port, baud=args.baud,
+                                                  torque_off_on_close=False) as bus:
+        found = bus.scan()
+        if not found:
+            raise BusTimeoutError(f"no servo answers on {args.port} at {args.baud} bps (check "
+                                  "power, wiring and the baud rate)")
+        for info in found:
+            sid = info.servo_id
+            lo, hi = bus.read(sid, ADDR["min_position"], 4), bus.read(sid, ADDR["max_position"], 4)
+            hw_err = bus.read(sid, ADDR["hardware_error"], 1)
+            rows.append({
+                "id": sid, "model": info.model, "model_number": info.model_number,
+                "firmware": info.firmware,
+                "min_position_ticks": lo, "max_position_ticks": hi,
+                "min_position_rad": round((lo - CENTER_TICK) * rad_per_tick(), 4),
+                "max_position_rad": round((hi - CENTER_TICK) * rad_per_tick(), 4),
+                "torque": bool(bus.read(sid, ADDR["torque_enable"], 1)),
+                "operating_mode": bus.read(sid, ADDR["operating_mode"], 1),
+                "return_delay_us": 2 * bus.read(sid, ADDR["return_delay"], 1),
+                "hardware_error": hw_err,
+                "hardware_error_text": describe_hardware_error(hw_err) if hw_err else "",
+            })
+    if args.json:
+        print(json.dumps({"port": args.port, "baud": args.baud, "servos": rows}, indent=2))
+        return 0
+    print(f"{len(rows)} servo(s) on {args.port} at {args.baud} bps")
+    print(f"{'id':>3}  {'model':<11} {'fw':>3}  {'limits [rad]':<17} {'torque':<6} "
+          f"{'mode':>4} {'rdt':>5}  hardware error")
+    for r in rows:
+        limits = f"[{r['min_position_rad']:+.3f}, {r['max_position_rad']:+.3f}]"
+        print(f"{r['id']:>3}  {r['model']:<11} {r['firmware']:>3}  {limits:<17} "
+              f"{'on' if r['torque'] else 'off':<6} {r['operating_mode']:>4} "
+              f"{r['return_delay_us']:>3}us  {r['hardware_error_text'] or '-'}")
+    return 0
+
+
+def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
+    """The robot, the servo group, and the trajectory's times and columns in group order."""
+    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot.trajectory import load_trajectory
+    from hw.units import ServoGroup
+
+    traj = load_trajectory(args.trajectory)
+    robot = load_robot(args.robot, require_mjcf=False)
+    specs = {s.name: s for s in robot.servo_specs()}
+    unknown = [n for n in traj.joint_names if n not in specs]
+    if unknown:
+        raise TrajectoryFileError(
+            f"{args.trajectory}: field 'joint_names': joints {', '.join(unknown)} are not in "
+            f"robot config {robot.source or args.robot} (its joints: "
+            f"{', '.join(robot.joint_names)})")
+    group = ServoGroup(specs[n] for n in robot.joint_names if n in traj.joint_names)
+    columns = group.index_of(traj.joint_names)
+    return robot, group, traj.t, traj.q[:, columns]
+
+
+def _mock_port(robot: Any, baud: int) -> Any:
+    """An in-process emulator of the robot's servos, standing, on the real clock."""
+    from hw.emulator import VirtualBus
+    from hw.ports import EmulatedPortHandler
+    from hw.units import ServoGroup
+
+    everyone = ServoGroup(robot.servo_specs())
+    standing = everyone.rad_to_ticks(np.clip(robot.standing_q(), everyone.min_rad,
+                                             everyone.max_rad))
+    vbus = VirtualBus(baud=baud, wire_model=True, clock=time.monotonic)
+    for spec, ticks in zip(everyone.specs, standing.tolist(), strict=True):
+        vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
+                       return_delay_time=0)
+    return EmulatedPortHandler(vbus, "mock")
+
+
+def _progress(rate: float) -> tuple[Callable[[int], None], Callable[[], None]]:
+    from tqdm import tqdm
+
+    bar = tqdm(unit="cycle", file=sys.stderr, disable=None, mininterval=0.5,
+               desc=f"streaming at {rate:g} Hz")
+
+    def on_cycle(k: int) -> None:
+        bar.update(1)
+
+    return on_cycle, bar.close
+
+
+def run_play(args: argparse.Namespace) -> int:
+    """Stream a trajectory to the robot's servos."""
+    from fpca_robot.fileio import atomic_write
+    from hw.bus import DynamixelBus
+    from hw.streamer import StreamConfig, Streamer
+
+    robot, group, t, q = _stream_inputs(args)
+    rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
+    baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
+    config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
+                          return_delay_us=int(robot.bus.return_delay_us))
+    port = _mock_port(robot, baud) if args.mock else args.port
+    on_cycle, close_bar = _progress(rate)
+    with _warnings_as_lines("play"):
+        bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
+        print(f"fpca-robot play: streaming {len(group)} joints at {rate:g} Hz on "
+              f"{'the emulator' if args.mock else args.port}; Ctrl-C stops safely",
+              file=sys.stderr, flush=True)
+        try:
+            stats = Streamer(bus, group, config=config, on_cycle=on_cycle).run(t, q)
+            if stats.final_torque.startswith("on"):
+                bus.torque_off_on_close = False
+        finally:
+            close_bar()
+            bus.close()
+    report = stats.to_dict()
+    report.update(trajectory=str(args.trajectory), port="mock" if args.mock else args.port,
+                  baud=baud, joints=list(group.names))
+    if args.stats_json:
+        with atomic_write(args.stats_json) as fh:
+            json.dump(report, fh, indent=2)
+            fh.write("\n")
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"{stats.stopped_reason}: {stats.cycles} cycles at {stats.rate_hz_achieved:.2f} Hz "
+              f"(target {rate:g}), jitter p50/p99/max {stats.period_jitter_us_p50:.0f}/"
+              f"{stats.period_jitter_us_p99:.0f}/{stats.period_jitter_us_max:.0f} us, "
+              f"{stats.overruns} overruns, {stats.read_failures} read failures, "
+              f"{stats.limit_violations_sent} limit violations sent; torque "
+              f"{stats.final_torque}")
+    code = _EXIT.get(stats.stopped_reason, 2)
+    if code == 2:
+        print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
+              file=sys.stderr)
+    elif code == 130:
+        print(f"fpca-robot play: {stats.stopped_reason}; torque {stats.final_torque}",
+              file=sys.stderr)
+    return code
+
+
+def _baud(text: str) -> int:
+    try:
+        return int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a baud rate in bit/s") from None
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``scan`` and ``play`` subcommands."""
+    scan = subparsers.add_parser(
+        "scan", help="list the Dynamixel servos on a port",
+        description="Ping every ID on a Protocol 2.0 bus (broadcast) and list each servo's "
+        "model, firmware, position limits, torque, operating mode, Return Delay Time and "
+        "hardware error status. Nothing is written to the servos.",
+        epilog=_SCAN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    scan.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0")
+    scan.add_argument("--baud", type=_baud, default=2_000_000,
+                      help="line rate [bit/s] (default: %(default)s)")
+    scan.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    scan.set_defaults(func=run_scan)
+
+    play = subparsers.add_parser(
+        "play", help="stream a robot trajectory to the servos",
+        description="Stream a robot trajectory (.npz with t [s], q [rad], joint_names) to "
+        "the servos of a robot config at a fixed rate: sync write of goal positions and "
+        "fast sync read of present positions each cycle, on a real port or on the servo "
+        "emulator (--mock). Joints of the config that the trajectory lacks are left alone.",
+        epilog=_PLAY_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    play.add_argument("trajectory", type=Path, help="robot trajectory file (.npz)")
+    play.add_argument("--robot", required=True, metavar="CONFIG",
+                      help="robot TOML (e.g. configs/op3.toml) or a name such as op3")
+    where = play.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial device, e.g. /dev/ttyUSB0")
+    where.add_argument("--mock", action="store_true",
+                       help="stream to emulated servos in this process (real time)")
+    play.add_argument("--rate", type=float, default=None, metavar="HZ",
+                      help="control rate [Hz] (default: the config's, 125 for the OP3)")
+    play.add_argument("--baud", type=_baud, default=None,
+                      help="line rate [bit/s] (default: the config's)")
+    play.add_argument("--loop", type=int_at_least(1, "number of loops (1 or more)"), default=1,
+                      metavar="N",
+                      help="play the trajectory N times (default: 1)")
+    play.add_argument("--on-stop", choices=("hold", "torque_off"), default="hold",
+                      help="after the end or Ctrl-C: hold the last pose or switch torque off "
+                      "(default: %(default)s)")
+    play.add_argument("--stats-json", type=Path, metavar="FILE",
+                      help="write the timing statistics as JSON")
+    play.add_argument("--json", action="store_true",
+                      help="print the statistics as JSON instead of a summary line")
+    play.set_defaults(func=run_play)

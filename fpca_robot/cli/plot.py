@@ -1,0 +1,223 @@
+"""``fpca-robot plot``: the figures of a motion model as PNG files.
+
+The curves come from the model file alone: the mean and the eigenfunctions are its basis
+(:mod:`fpca_robot.fda.basis`) evaluated with its coefficients in the reduced pose space, the
+clip coefficients are its scores. :func:`write_model_figures` is what the command (and
+the demo pipeline) calls; :func:`family_label` names a clip's family for the legend.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca_robot.cli.common import int_at_least
+
+if TYPE_CHECKING:
+    from fpca_robot.model.motion_model import MotionModel
+
+__all__ = ["FIGURES", "family_label", "model_curves", "register", "run_plot",
+           "sample_grid", "write_model_figures"]
+
+FIGURES: dict[str, str] = {
+    "spectrum": "spectrum.png",
+    "eigenfunctions": "eigenfunctions.png",
+    "coefficient_plane": "coefficient_plane.png",
+}
+"""Figure key -> file name inside the output folder."""
+
+_EPILOG = """\
+figures:
+  spectrum.png           energy of each eigen-motion, cumulative energy and the beta line
+                         (the paper's Fig. 5)
+  eigenfunctions.png     mean +- 2 sqrt(lambda_i) xi_i(t) of the first eigen-motions, per
+                         reduced pose dimension [rad] over the normalised cycle (Fig. 3)
+  coefficient_plane.png  the training clips in the plane of the first two coefficients,
+                         coloured by family (the clip name without its number), with a
+                         4 x 3 grid of sample points (Fig. 6)
+
+examples:
+  fpca-robot plot model.npz -o figures/
+  fpca-robot plot model.npz -o figures/ --dims 0,1,2,3 --components 4
+  fpca-robot plot model.npz -o figures/ --json      the files written, for scripts
+"""
+
+_DATASET_PREFIX = re.compile(r"^dataset-\d+_")
+_SLICE_SUFFIX = re.compile(r"\[\d*:\d*\]$")
+_INDEX_SUFFIX = re.compile(r"_\d+$")
+
+FloatArray = NDArray[np.float64]
+
+
+def family_label(name: str) -> str:
+    """The family of a clip from its name: ``walk_003`` -> ``walk``.
+
+    The folder, a ``.bvh`` suffix, a cycle slice (``[12:80]``), a trailing ``_<number>``
+    and a ``dataset-<n>_`` prefix are dropped: ``dataset-2_run_normal_001`` ->
+    ``run_normal``.
+    """
+    stem = Path(str(name).replace("\\", "/")).name
+    stem = _SLICE_SUFFIX.sub("", stem)
+    if stem.lower().endswith(".bvh"):
+        stem = stem[:-4]
+    stem = _INDEX_SUFFIX.sub("", stem)
+    stem = _DATASET_PREFIX.sub("", stem)
+    return stem or str(name)
+
+
+def model_curves(model: MotionModel, n: int = 201) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Mean and eigenfunctions of a model in reduced pose space on ``n`` times.
+
+    Args:
+        model: the fitted model.
+        n: number of times on [0, 1] (both ends included).
+
+    Returns:
+        ``(t (n,), mean (n, d) [rad], eigenfunctions (m, n, d))``: the basis evaluated
+        at ``t`` times the mean coefficients (d, K) and the component coefficients
+        (m, d, K).
+    """
+    t = np.linspace(0.0, 1.0, n)
+    phi = model.basis.evaluate(t)  # (n, K)
+    mean = phi @ model.mean_coef.T
+    comps = np.einsum("sk,mdk->msd", phi, model.components_coef)
+    return t, mean, comps
+
+
+def sample_grid(scores: FloatArray, nx: int = 4, ny: int = 3) -> FloatArray:
+    """A ``nx`` x ``ny`` grid of points spanning the clips' first two coefficients.
+
+    Args:
+        scores: clip coefficients on the first two eigen-motions, shape (N, 2).
+        nx: points along alpha_1.
+        ny: points along alpha_2.
+
+    Returns:
+        The grid points, shape (nx * ny, 2), row by row from the top left.
+    """
+    lo, hi = scores.min(axis=0), scores.max(axis=0)
+    pad = 0.1 * np.maximum(hi - lo, 1e-9)
+    xs = np.linspace(lo[0] + pad[0], hi[0] - pad[0], nx)
+    ys = np.linspace(hi[1] - pad[1], lo[1] + pad[1], ny)
+    return np.array([(x, y) for y in ys for x in xs], dtype=np.float64)
+
+
+def write_model_figures(model: MotionModel, out_dir: str | Path, *,
+                        dims: list[int] | None = None,
+                        n_components: int = 3) -> dict[str, Path]:
+    """Write the model's figures into ``out_dir`` (each PNG atomically).
+
+    Args:
+        model: the fitted model.
+        out_dir: folder for the PNGs (created if needed).
+        dims: reduced pose dims drawn in the eigenfunction figure (0-based; default the
+            first three).
+        n_components: eigen-motions drawn in the eigenfunction figure (>= 1).
+
+    Returns:
+        Figure key (see :data:`FIGURES`) -> path written. The coefficient plane is left
+        out of a model with a single eigen-motion.
+
+    Raises:
+        PlotError: bad ``dims`` or ``n_components`` (nothing is written then).
+    """
+    from fpca_robot.model.plots import (
+        PlotError,
+        plot_coefficient_plane,
+        plot_eigenfunctions,
+        plot_spectrum,
+    )
+
+    d = model.pose_dims
+    chosen = list(range(min(d, 3))) if dims is None else [int(j) for j in dims]
+    if not chosen or any(not 0 <= j < d for j in chosen):
+        raise PlotError(f"--dims {','.join(map(str, chosen))}: the model has {d} reduced pose "
+                        f"dims; expected indices in 0..{d - 1}")
+    if n_components < 1:
+        raise PlotError(f"--components {n_components}: expected >= 1")
+    out = Path(out_dir)
+    t, mean, comps = model_curves(model)
+    pose_energy = np.asarray(model.pose.energy_ratio_, dtype=np.float64)
+    labels = [f"pose dim {j} [rad], {100 * float(pose_energy[j]):.0f} % var."
+              for j in range(d)]
+    beta = float(model.settings.get("beta", 0.95))
+    written: dict[str, Path] = {}
+    written["spectrum"] = plot_spectrum(
+        model.eigenvalues, out / FIGURES["spectrum"], beta=beta,
+        title=f"Eigen-motion energy ({len(model.clip_names)} clips, "
+              f"{model.n_components} kept at beta = {beta:g})")
+    written["eigenfunctions"] = plot_eigenfunctions(
+        t, mean, comps, model.eigenvalues, out / FIGURES["eigenfunctions"], dims=chosen,
+        n_components=n_components, dim_labels=labels)
+    if model.n_components >= 2:
+        scores = np.asarray(model.scores[:, :2], dtype=np.float64)
+        written["coefficient_plane"] = plot_coefficient_plane(
+            scores, [family_label(n) for n in model.clip_names], sample_grid(scores),
+            out / FIGURES["coefficient_plane"],
+            axis_labels=(f"alpha_1, coefficient of eigen-motion 1 [rad] "
+                         f"({100 * float(model.energy[0]):.0f} % energy)",
+                         f"alpha_2, coefficient of eigen-motion 2 [rad] "
+                         f"({100 * float(model.energy[1]):.0f} % energy)"))
+    return written
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    """Load the model and write its figures."""
+    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.plots import PlotError
+
+    dims = None
+    if args.dims is not None:
+        try:
+            dims = [int(v) for v in args.dims.split(",") if v.strip()]
+        except ValueError:
+            raise PlotError(f"--dims {args.dims!r}: expected comma-separated integers, "
+                            "e.g. 0,1,2") from None
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise PlotError(f"{out}: exists and is not a folder; -o takes the folder for the PNGs")
+    model = MotionModel.load(args.model)
+    written = write_model_figures(model, out, dims=dims, n_components=args.components)
+    skipped = [k for k in FIGURES if k not in written]
+    if args.json:
+        print(json.dumps({"model": str(args.model), "output": str(out),
+                          "files": {k: str(p) for k, p in written.items()},
+                          "skipped": skipped}, indent=2))
+    else:
+        for key, path in written.items():
+            print(f"{key:<18} {path}")
+    for key in skipped:
+        print(f"fpca-robot plot: warning: {key} left out: the model has "
+              f"{model.n_components} eigen-motion (it needs 2; fit with a higher --beta)",
+              file=sys.stderr)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``plot`` subcommand."""
+    parser = subparsers.add_parser(
+        "plot", help="draw a model's spectrum, eigen-motions and coefficient plane",
+        description="Draw the figures of a motion model as PNG files: the eigenvalue "
+        "spectrum, the mean +- eigenfunction curves per reduced pose dimension, and the "
+        "training clips in the plane of the first two coefficients.",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", metavar="MODEL.npz", help="a model written by 'fit'")
+    parser.add_argument("-o", "--output", required=True, metavar="DIR",
+                        help="folder for the PNG files (created if needed)")
+    parser.add_argument("--dims", metavar="I,J,...",
+                        help="reduced pose dims of the eigen-motion figure, 0-based "
+                        "(default 0,1,2)")
+    parser.add_argument("--components", type=int_at_least(1, "number of eigen-motions (>= 1)"),
+                        default=3, metavar="N",
+                        help="eigen-motions drawn in the eigen-motion figure (default 3)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the files written as JSON (keys: model, output, files, "
+                        "skipped)")
+    parser.set_defaults(func=run_plot)

@@ -1,0 +1,440 @@
+"""The main job as a library function: built-in gait data to servos, in small named steps.
+
+:func:`run_demo` runs :data:`STEPS` in order on a :class:`DemoState`:
+
+1. ``data``: the built-in gait family (:func:`fpca_robot.demo.family.generate_family`);
+2. ``fit``: the functional-PCA model, written as ``model.npz``;
+3. ``plots``: ``spectrum.png``, ``eigenfunctions.png``, ``coefficient_plane.png``;
+4. ``synthesize``: a walk-to-jog transition (the coefficients move from a walk clip's to a
+   jog clip's over N cycles) and a stair step by key pose (``alpha = pinv(Delta) p`` with
+   ``p`` an upstairs clip's pose at the left foot's mid-stance), written as BVH;
+5. ``retarget``: both onto the robot, slowed uniformly where the velocity and torque
+   limits need it, written as trajectory ``.npz`` files;
+6. ``validate``: every check of :func:`fpca_robot.validation.validate.validate_trajectory`, written
+   as ``report.json``;
+7. ``video``: a kinematic replay of each trajectory as ``.mp4`` (where offscreen rendering
+   works; otherwise the summary says why not);
+8. ``stream``: each trajectory at the config's rate (125 Hz on the OP3) through the real
+   ``dynamixel_sdk`` into the servo twin (emulated servos moving the MuJoCo robot), with
+   a safe start and stop; written as ``stats.json``.
+
+Every file goes through :mod:`fpca_robot.fileio` (or the same temporary-then-rename scheme),
+so an interruption never leaves a half-written file. Ctrl-C or SIGTERM during streaming
+stops the servos safely (the streamer ramps to a hold, or switches torque off); the
+statistics of the interrupted stream are still written, then :class:`DemoInterrupted`
+(a :class:`KeyboardInterrupt`) propagates. When every step has run, ``summary.json`` (the
+returned summary) is written last.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fpca_robot.errors import FpcaRobotError
+from fpca_robot.fileio import atomic_write
+
+__all__ = ["STEPS", "DemoError", "DemoHooks", "DemoInterrupted", "DemoOptions", "DemoState",
+           "Step", "run_demo"]
+
+TRAJECTORIES = ("walk_to_jog", "stair_step")
+
+
+class DemoError(FpcaRobotError, ValueError):
+    """The demo's options are invalid (an output path that is a file, a bad count)."""
+
+
+class DemoInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM stopped the demo; ``summary`` says what was done and written."""
+
+    def __init__(self, summary: dict[str, Any]):
+        super().__init__("interrupted")
+        self.summary = summary
+
+
+@dataclass(frozen=True)
+class DemoOptions:
+    """What the demo makes and how.
+
+    Attributes:
+        out_dir: output folder (created if needed).
+        seed: seed of the built-in data's per-clip variation.
+        video: render the videos.
+        stream: stream to the emulated servos.
+        robot: robot config (a TOML file or a name such as ``"op3"``).
+        clips_per_family: clips of each of the five gait families.
+        fps: frame rate of the data and of the synthesized motions [1/s].
+        transition_cycles: cycles of the walk-to-jog transition.
+        stair_cycles: cycles of the stair step.
+        stream_clock: ``"wall"`` (real time at the bus rate) or ``"emulated"`` (the bus and
+            the physics on the emulated clock: deterministic, as fast as the CPU allows).
+        video_fps: video frame rate [1/s]; video_size: frame width, height [px].
+    """
+
+    out_dir: Path = Path("out")
+    seed: int = 0
+    video: bool = True
+    stream: bool = True
+    robot: str = "op3"
+    clips_per_family: int = 4
+    fps: float = 60.0
+    transition_cycles: int = 4
+    stair_cycles: int = 2
+    stream_clock: str = "wall"
+    video_fps: float = 25.0
+    video_size: tuple[int, int] = (480, 360)
+
+    def check(self) -> None:
+        """Raise :class:`DemoError` naming the first bad option."""
+        out = Path(self.out_dir)
+        problems = [
+            (out.exists() and not out.is_dir(), f"output {out}: exists and is not a folder"),
+            (not (isinstance(self.seed, int) and self.seed >= 0),
+             f"seed {self.seed!r}: expected an integer >= 0"),
+            (self.stream_clock not in ("wall", "emulated"),
+             f"stream clock {self.stream_clock!r}: expected 'wall' or 'emulated'"),
+            (self.transition_cycles < 1 or self.stair_cycles < 1,
+             f"cycles {self.transition_cycles}, {self.stair_cycles}: expected >= 1"),
+        ]
+        for bad, message in problems:
+            if bad:
+                raise DemoError(message)
+
+
+@dataclass
+class DemoHooks:
+    """Callbacks of a run (the CLI's progress display; tests inject interrupts here).
+
+    Attributes:
+        step_started: called with each step before it runs.
+        step_finished: called with each step and its wall time [s] after it ran.
+        progress: called with ``(step name, done, total)`` inside long steps.
+        stream_cycle: called with ``(trajectory name, cycle index)`` at the start of every
+            streaming cycle; a ``KeyboardInterrupt`` raised here is a Ctrl-C.
+    """
+
+    step_started: Callable[[Step], None] | None = None
+    step_finished: Callable[[Step, float], None] | None = None
+    progress: Callable[[str, int, int], None] | None = None
+    stream_cycle: Callable[[str, int], None] | None = None
+
+    def tick(self, step: str, done: int, total: int) -> None:
+        """Report progress inside a step."""
+        if self.progress is not None:
+            self.progress(step, done, total)
+
+
+@dataclass
+class DemoState:
+    """What the steps have made so far; ``summary`` and ``files`` grow as they run."""
+
+    options: DemoOptions
+    hooks: DemoHooks
+    robot: Any = None
+    motions: list[Any] = field(default_factory=list)
+    model: Any = None
+    synthesized: dict[str, Any] = field(default_factory=dict)
+    trajectories: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    def path(self, name: str) -> Path:
+        """``out_dir / name``."""
+        return Path(self.options.out_dir) / name
+
+    def wrote(self, key: str, path: Path) -> None:
+        """Record a file written (its path relative to the output folder)."""
+        self.files[key] = str(Path(path).relative_to(self.options.out_dir))
+
+    def write_json(self, key: str, name: str, data: dict[str, Any]) -> None:
+        """Write ``data`` as JSON atomically and record it."""
+        path = self.path(name)
+        with atomic_write(path) as fh:
+            json.dump(_plain(data), fh, indent=2)
+            fh.write("\n")
+        self.wrote(key, path)
+
+
+@dataclass(frozen=True)
+class Step:
+    """One named step of the pipeline."""
+
+    name: str
+    label: str
+    run: Callable[[DemoState], None]
+    enabled: Callable[[DemoOptions], bool] = lambda options: True
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays turned into JSON types; inf/NaN as null."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+# -- the steps --------------------------------------------------------------------------
+
+
+def step_data(state: DemoState) -> None:
+    """Generate the built-in gait family."""
+    from fpca_robot.demo.family import ALL_FAMILIES, generate_family
+    from fpca_robot.robot.config import load_robot
+
+    opts = state.options
+    state.robot = load_robot(opts.robot)
+    state.motions = generate_family(clips_per_family=opts.clips_per_family, seed=opts.seed,
+                                    fps=opts.fps)
+    state.summary["data"] = {
+        "families": list(ALL_FAMILIES), "clips": len(state.motions),
+        "frames": int(sum(m.n_frames for m in state.motions)), "fps": opts.fps,
+        "seed": opts.seed}
+
+
+def step_fit(state: DemoState) -> None:
+    """Fit the motion model and write ``model.npz``."""
+    from fpca_robot.model.motion_model import MotionModel
+
+    state.model = MotionModel.fit(state.motions)
+    path = state.path("model.npz")
+    state.model.save(str(path))
+    state.wrote("model", path)
+    info = state.model.info()
+    state.summary["model"] = {
+        k: info[k] for k in ("n_clips", "n_frames_total", "pose_dims", "pose_energy",
+                             "n_components", "reference_clip")}
+    state.summary["model"]["energy_kept"] = info["cumulative_energy"][info["n_components"] - 1]
+    state.summary["model"]["energy"] = info["energy"][:5]
+
+
+def step_plots(state: DemoState) -> None:
+    """The spectrum, eigenfunction and coefficient-plane figures."""
+    from fpca_robot.cli.plot import write_model_figures
+
+    for key, path in write_model_figures(state.model, state.options.out_dir).items():
+        state.wrote(key, path)
+
+
+def _mid_stance_key(state: DemoState, clip_name: str) -> tuple[float, Any, int]:
+    """Model time and feature vector of a clip's pose at the left foot's mid-stance.
+
+    The frame is the one whose left-foot gait phase is nearest half the stance fraction;
+    its model time is where the DTW warp of the clip onto the model's reference reaches
+    that frame's normalised time.
+    """
+    from fpca_robot.demo.family import gait_phases
+    from fpca_robot.demo.gait_norms import FAMILIES
+    from fpca_robot.fda.dtw import align
+
+    model, opts = state.model, state.options
+    family, index = clip_name.rsplit("_", 1)
+    motion = next(m for m in state.motions if m.name == clip_name)
+    left = gait_phases(family, seed=opts.seed, clip_index=int(index), fps=opts.fps)[:, 0]
+    target = 0.5 * FAMILIES[family].stance_fraction
+    frame = int(np.argmin(np.abs((left - target + 0.5) % 1.0 - 0.5)))
+    feats = model.spec.transform(motion).features
+    window = model.settings.get("dtw_window", float("nan"))
+    warp = align(feats, model.reference, model.n_samples, periodic=model.periodic,
+                 window=None if np.isnan(window) else window).warp
+    key_time = float(np.interp(frame / motion.n_frames, np.maximum.accumulate(warp),
+                               model.times))
+    return key_time, feats[frame], frame
+
+
+def step_synthesize(state: DemoState) -> None:
+    """Walk-to-jog transition and stair step by key pose; write both as BVH."""
+    from fpca_robot.model.synthesis import Synthesizer
+    from fpca_robot.motion.bvh import write_bvh
+
+    model, opts = state.model, state.options
+    syn = Synthesizer(model)
+    names = list(model.clip_names)
+    iw, ij = names.index("walk_000"), names.index("jog_000")
+    tau, alpha = syn.transition(model.scores[iw], model.scores[ij], opts.transition_cycles,
+                                opts.fps, float(model.durations[iw]),
+                                float(model.durations[ij]))
+    w2j = syn.motion_from_frames(tau, alpha, opts.fps, name="walk_to_jog")
+    key_time, key_feats, frame = _mid_stance_key(state, "upstairs_000")
+    key = syn.key_pose_from_features(key_time, key_feats)
+    a_key, residual = syn.alpha_from_key_poses([key])
+    stair = syn.motion(a_key, fps=opts.fps, cycles=opts.stair_cycles, name="stair_step")
+    miss = syn.features_at(a_key, np.array([key_time]))[0] - key_feats
+    state.synthesized = {"walk_to_jog": w2j, "stair_step": stair}
+    for name, motion in state.synthesized.items():
+        path = state.path(f"{name}.bvh")
+        write_bvh(motion, path)
+        state.wrote(f"{name}_bvh", path)
+    state.summary["synthesis"] = {
+        "walk_to_jog": {"from_clip": "walk_000", "to_clip": "jog_000",
+                        "cycles": opts.transition_cycles, "frames": w2j.n_frames,
+                        "duration_s": w2j.duration,
+                        "alpha_from": model.scores[iw], "alpha_to": model.scores[ij]},
+        "stair_step": {"key_clip": "upstairs_000", "key_frame": frame,
+                       "key_time": key_time, "alpha": a_key,
+                       "key_pose_residual_reduced": residual,
+                       "key_pose_max_miss_deg": float(np.degrees(np.abs(miss).max())),
+                       "cycles": opts.stair_cycles, "frames": stair.n_frames,
+                       "duration_s": stair.duration}}
+
+
+def step_retarget(state: DemoState) -> None:
+    """Retarget onto the robot (IK feet, time scaling for the velocity limits)."""
+    from fpca_robot.retarget import retarget
+    from fpca_robot.robot.trajectory import save_trajectory
+
+    out: dict[str, Any] = {}
+    for name, motion in state.synthesized.items():
+        result = retarget(motion, state.robot, method="ik", time_scale=True, smooth=True,
+                          torque_scale=True)
+        state.trajectories[name] = result.trajectory
+        path = state.path(f"{name}.npz")
+        save_trajectory(path, result.trajectory)
+        state.wrote(f"{name}_trajectory", path)
+        s = result.summary()
+        out[name] = {k: s[k] for k in ("frames", "fps", "duration_s", "time_scale",
+                                       "torque_time_scale", "foot_error_mm", "method")}
+    state.summary["retarget"] = {"robot": state.robot.name, **out}
+
+
+def step_validate(state: DemoState) -> None:
+    """Validate every trajectory in MuJoCo; write ``report.json``."""
+    from fpca_robot.validation.validate import validate_trajectory
+
+    reports: dict[str, Any] = {}
+    for name, traj in state.trajectories.items():
+        done = [0]
+        total = 2 * traj.n_frames
+
+        def progress(n: int, done: list[int] = done, total: int = total) -> None:
+            done[0] += n
+            state.hooks.tick("validate", min(done[0], total), total)
+
+        reports[name] = validate_trajectory(state.robot, traj, where=f"{name}.npz",
+                                            progress=progress)
+    passed = all(r["passed"] for r in reports.values())
+    state.write_json("report", "report.json",
+                     {"robot": state.robot.name, "passed": passed, "trajectories": reports})
+    state.summary["validation"] = {
+        name: {"passed": r["passed"], "hard_failures": r["hard_failures"],
+               "warnings": r["warnings"], "fell_at_s": r["fell_at_s"],
+               "checks_passed": [c["name"] for c in r["checks"] if c["passed"]]}
+        for name, r in reports.items()}
+
+
+def step_video(state: DemoState) -> None:
+    """Render each trajectory's kinematic replay as an ``.mp4`` where rendering works."""
+    from fpca_robot.validation.validate import prepare
+
+    try:
+        from fpca_robot.validation.stance import frames_stance
+        from sim.render import RenderError, render_video
+    except ImportError as exc:  # pragma: no cover - mujoco without rendering support
+        state.skipped["video"] = f"rendering is unavailable: {exc}"
+        return
+    opts = state.options
+    frames = [0]
+    for name, traj in state.trajectories.items():
+        prep = prepare(state.robot, traj, where=f"{name}.npz")
+        total = int(round(prep.t[-1] * opts.video_fps)) + 1
+
+        def progress(n: int, total: int = total) -> None:
+            frames[0] += n
+            state.hooks.tick("video", frames[0], total)
+
+        try:
+            render_video(prep.model, prep.qpos, prep.t, state.path(f"{name}.mp4"),
+                         stance=frames_stance(prep.model, prep.qpos, prep.t),
+                         fps=opts.video_fps, width=opts.video_size[0],
+                         height=opts.video_size[1], progress=progress)
+        except RenderError as exc:
+            state.skipped["video"] = f"offscreen rendering does not work here: {exc}"
+            return
+        state.wrote(f"{name}_video", state.path(f"{name}.mp4"))
+        frames[0] = 0
+
+
+def step_stream(state: DemoState) -> None:
+    """Stream every trajectory into the servo twin; write ``stats.json``."""
+    from fpca_robot.demo.stream import stream_all
+
+    stream_all(state)
+
+
+STEPS: tuple[Step, ...] = (
+    Step("data", "generating the gait family", step_data),
+    Step("fit", "fitting the FPCA model", step_fit),
+    Step("plots", "drawing the figures", step_plots),
+    Step("synthesize", "synthesizing walk-to-jog and stair step", step_synthesize),
+    Step("retarget", "retargeting to the robot", step_retarget),
+    Step("validate", "validating in MuJoCo", step_validate),
+    Step("video", "rendering the videos", step_video, lambda o: o.video),
+    Step("stream", "streaming to the servo twin", step_stream, lambda o: o.stream),
+)
+
+
+def run_demo(options: DemoOptions | None = None, hooks: DemoHooks | None = None,
+             steps: tuple[Step, ...] = STEPS) -> dict[str, Any]:
+    """Run the pipeline; return its summary (also written as ``summary.json``).
+
+    Args:
+        options: what to make (default :class:`DemoOptions`).
+        hooks: progress callbacks and test hooks.
+        steps: the steps to run, in order (default :data:`STEPS`).
+
+    Returns:
+        The summary: ``out_dir``, ``files`` (key -> path relative to ``out_dir``),
+        ``steps`` (``[{name, seconds}]``), ``skipped`` (step -> reason), ``wall_time_s``,
+        and one entry per step (``data``, ``model``, ``synthesis``, ``retarget``,
+        ``validation``, ``stream``).
+
+    Raises:
+        DemoError: bad options.
+        DemoInterrupted: Ctrl-C or SIGTERM; files already written are complete.
+    """
+    opts = options or DemoOptions()
+    opts.check()
+    state = DemoState(opts, hooks or DemoHooks())
+    begin = time.perf_counter()
+    timings: list[dict[str, Any]] = []
+    state.summary.update(out_dir=str(opts.out_dir), files=state.files, steps=timings,
+                         skipped=state.skipped)
+    for step in steps:
+        if not step.enabled(opts):
+            state.skipped[step.name] = f"--no-{step.name} given"
+            continue
+        t0 = time.perf_counter()
+        try:
+            if state.hooks.step_started is not None:
+                state.hooks.step_started(step)
+            step.run(state)
+        except KeyboardInterrupt as exc:
+            state.summary["interrupted_in"] = step.name
+            state.summary["wall_time_s"] = time.perf_counter() - begin
+            raise DemoInterrupted(_plain(state.summary)) from exc
+        seconds = time.perf_counter() - t0
+        timings.append({"name": step.name, "seconds": seconds})
+        if state.hooks.step_finished is not None:
+            state.hooks.step_finished(step, seconds)
+    state.summary["wall_time_s"] = time.perf_counter() - begin
+    state.files["summary"] = "summary.json"
+    state.write_json("summary", "summary.json", state.summary)
+    summary: dict[str, Any] = _plain(state.summary)
+    return summary

@@ -1,0 +1,228 @@
+"""The model file: one ``.npz`` of plain arrays (numbers and unicode strings, no pickles).
+
+Keys: ``format`` (``"fpca-robot-model"``) and ``version`` first, then the feature spec and
+skeleton (``skel_*``, ``feat_*``), the basis (``basis_*``), the pose PCA (``pose_*``), the
+FPCA (``fpca_*``), the training clips (``clip_*``) and the fit settings (``set_*``).
+Readers open it with ``allow_pickle=False`` and check every field they use.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca_robot.errors import FpcaRobotError, ModelFileError
+from fpca_robot.fda.basis import Basis
+from fpca_robot.fda.posepca import PosePCA
+from fpca_robot.fileio import save_npz_atomic
+from fpca_robot.model.features import FeatureSpec
+
+if TYPE_CHECKING:
+    from fpca_robot.model.motion_model import MotionModel
+
+__all__ = ["FORMAT", "VERSION", "check_shapes", "fpca_arrays", "fpca_fields", "load_model",
+           "model_fields", "read_npz", "save_model"]
+
+FORMAT = "fpca-robot-model"
+VERSION = 1
+_SETTINGS = ("dtw", "smoothing", "beta", "cycles", "dtw_window")
+
+
+def fpca_arrays(model: Any) -> dict[str, NDArray[Any]]:
+    """The ``fpca_*`` arrays of a model file (the same in human and robot model files).
+
+    Args:
+        model: a :class:`~fpca_robot.model.motion_model.MotionModel` or a
+            :class:`~fpca_robot.model.robot_model.RobotMotionModel`.
+    """
+    return {
+        "fpca_periodic": np.asarray(model.periodic),
+        "fpca_n_samples": np.asarray(model.n_samples, dtype=np.int64),
+        "fpca_mean_coef": model.mean_coef,
+        "fpca_components_coef": model.components_coef,
+        "fpca_eigenvalues": model.eigenvalues,
+        "fpca_scores": model.scores,
+        "fpca_reference": model.reference,
+    }
+
+
+def fpca_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
+    """The model constructor's arguments read from the ``fpca_*`` arrays.
+
+    Keys: ``periodic``, ``n_samples``, ``mean_coef``, ``components_coef``,
+    ``eigenvalues``, ``scores``, ``reference`` (float arrays as float64).
+
+    Raises:
+        KeyError: a field is missing.
+    """
+    return {
+        "periodic": bool(data["fpca_periodic"]),
+        "n_samples": int(data["fpca_n_samples"]),
+        "mean_coef": np.asarray(data["fpca_mean_coef"], dtype=np.float64),
+        "components_coef": np.asarray(data["fpca_components_coef"], dtype=np.float64),
+        "eigenvalues": np.asarray(data["fpca_eigenvalues"], dtype=np.float64),
+        "scores": np.asarray(data["fpca_scores"], dtype=np.float64),
+        "reference": np.asarray(data["fpca_reference"], dtype=np.float64),
+    }
+
+
+def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
+    """Every array of the model file, by key."""
+    out: dict[str, NDArray[Any]] = {"format": np.asarray(FORMAT),
+                                    "version": np.asarray(VERSION, dtype=np.int64)}
+    out.update(model.spec.to_arrays())
+    out.update({f"basis_{k}": v for k, v in model.basis.to_dict().items()})
+    out.update({f"pose_{k}": v for k, v in model.pose.to_dict().items()})
+    out.update({
+        **fpca_arrays(model),
+        "fpca_reference_index": np.asarray(model.reference_index, dtype=np.int64),
+        "clip_names": np.asarray(model.clip_names, dtype=str),
+        "clip_frames": model.clip_frames,
+        "clip_durations": model.durations,
+        "clip_fps": model.fps,
+        "clip_speeds": model.speeds,
+        "clip_root_profiles": model.root_profiles,
+    })
+    out.update({f"set_{k}": np.asarray(float(model.settings.get(k, np.nan)))
+                for k in _SETTINGS})
+    return out
+
+
+def save_model(model: MotionModel, path: str | os.PathLike[str]) -> None:
+    """Write ``model`` to ``path`` atomically (no partial file on failure)."""
+    save_npz_atomic(path, **model_arrays(model))
+
+
+def read_npz(path: str, what: str = "model") -> dict[str, NDArray[Any]]:
+    """Every array of a model ``.npz`` file, read without pickles.
+
+    Args:
+        path: the file.
+        what: the kind of model named in the messages (``"model"``, ``"robot model"``).
+
+    Raises:
+        ModelFileError: missing, a folder, a single ``.npy`` array, corrupt or truncated.
+    """
+    if not os.path.exists(path):
+        raise ModelFileError(f"{path}: no such model file")
+    if os.path.isdir(path):
+        raise ModelFileError(f"{path}: is a folder, expected a {what} .npz file")
+    errors = (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile)
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except errors as exc:
+        raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "
+                             f"truncated?): {exc}") from exc
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise ModelFileError(f"{path}: a single .npy array, not an fpca-robot {what} .npz")
+    try:
+        with npz:
+            return {k: np.asarray(npz[k]) for k in npz.files}
+    except errors as exc:
+        raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "
+                             f"truncated?): {exc}") from exc
+
+
+@contextmanager
+def model_fields(name: str, what: str = "model") -> Iterator[None]:
+    """Turn a failure while building a model from file ``name``'s arrays into one error.
+
+    A missing key, a bad value or another project error becomes a
+    :class:`ModelFileError` naming the file (and the field, for a missing one).
+    """
+    try:
+        yield
+    except KeyError as exc:
+        raise ModelFileError(f"{name}: {what} file lacks field {exc}") from exc
+    except ModelFileError as exc:
+        raise ModelFileError(f"{name}: {exc}") from exc
+    except (FpcaRobotError, ValueError, TypeError) as exc:
+        raise ModelFileError(f"{name}: {what} file is invalid: {exc}") from exc
+
+
+def check_shapes(name: str, expected: dict[str, tuple[tuple[int, ...], tuple[int, ...]]]
+                 ) -> None:
+    """Refuse the first field whose shape is not the expected one.
+
+    Args:
+        name: the file, for the message.
+        expected: by field key, (its shape, the shape it must have).
+    """
+    for key, (got, want) in expected.items():
+        if got != want:
+            raise ModelFileError(f"{name}: field {key} has shape {got}, expected {want}")
+
+
+def load_model(path: str | os.PathLike[str]) -> MotionModel:
+    """Read a model file.
+
+    Raises:
+        ModelFileError: missing, corrupt, truncated, foreign (no or another ``format``),
+            another version, or arrays that disagree.
+    """
+    from fpca_robot.model.motion_model import MotionModel
+
+    name = os.fspath(path)
+    data = read_npz(name)
+    fmt = str(data["format"]) if "format" in data and data["format"].ndim == 0 else None
+    if fmt != FORMAT:
+        keys = ", ".join(sorted(data)[:5])
+        raise ModelFileError(f"{name}: not an fpca-robot model (format {fmt!r}, expected "
+                             f"{FORMAT!r}; keys: {keys})")
+    try:
+        version = int(data["version"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{name}: model file has no valid 'version' field") from exc
+    if version != VERSION:
+        raise ModelFileError(f"{name}: model file version {version}; this fpca-robot reads "
+                             f"version {VERSION}")
+    with model_fields(name):
+        spec = FeatureSpec.from_arrays(data)
+        basis = Basis.from_dict({k[6:]: v for k, v in data.items() if k.startswith("basis_")})
+        pose = PosePCA.from_arrays(data["pose_mean"], data["pose_components"],
+                                   data["pose_eigenvalues"])
+        model = MotionModel(
+            spec=spec, basis=basis, pose=pose, **fpca_fields(data),
+            reference_index=int(data["fpca_reference_index"]),
+            clip_names=[str(s) for s in data["clip_names"]],
+            clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
+            durations=np.asarray(data["clip_durations"], dtype=np.float64),
+            fps=np.asarray(data["clip_fps"], dtype=np.float64),
+            speeds=np.asarray(data["clip_speeds"], dtype=np.float64),
+            root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),
+            settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
+    _check_shapes(model, name)
+    return model
+
+
+def _check_shapes(model: MotionModel, name: str) -> None:
+    d, k = model.pose_dims, model.basis.n_basis
+    m, s, dim = model.n_components, model.n_samples, model.spec.n_features
+    n = len(model.clip_names)
+    expected = {
+        "pose_mean": (model.pose.mean_.shape, (dim,)),
+        "fpca_mean_coef": (model.mean_coef.shape, (d, k)),
+        "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
+        "fpca_scores": (model.scores.shape, (n, m)),
+        "fpca_reference": (model.reference.shape, (s, dim)),
+        "clip_frames": (model.clip_frames.shape, (n,)),
+        "clip_durations": (model.durations.shape, (n,)),
+        "clip_fps": (model.fps.shape, (n,)),
+        "clip_speeds": (model.speeds.shape, (n,)),
+        "clip_root_profiles": (model.root_profiles.shape, (n, s, 3)),
+    }
+    check_shapes(name, expected)
+    if not 0 <= model.reference_index < n or m < 1:
+        raise ModelFileError(f"{name}: reference index {model.reference_index} or component "
+                             f"count {m} is out of range for {n} clips")
+    for key in ("fpca_mean_coef", "fpca_components_coef", "fpca_scores"):
+        arr = {"fpca_mean_coef": model.mean_coef, "fpca_components_coef":
+               model.components_coef, "fpca_scores": model.scores}[key]
+        if not np.all(np.isfinite(arr)):
+            raise ModelFileError(f"{name}: field {key} contains NaN or infinity")

@@ -1,0 +1,173 @@
+"""The shaft of a servo bound to a simulated joint, and the twin's recorder.
+
+:class:`TwinShaft` takes the place of :class:`~hw.servo_motion.ShaftModel` in a
+:class:`~hw.servo_emulator.ServoEmulator` (the servo's ``shaft`` attribute, the seam the
+emulator calls on every time step): instead of integrating a profile, :meth:`TwinShaft.move`
+asks the twin to run the physics up to the servo's time, and :meth:`TwinShaft.publish`
+writes the present-value registers from the simulated joint:
+
+- Present Position (132) [ticks] = ``2048 + (direction * q + offset_rad) * 4096 / (2 pi)``;
+- Present Velocity (128) [0.229 rpm] from ``direction * qdot``;
+- Present Current (126) [2.69 mA] = ``direction * actuator force / torque constant``,
+  clamped to Current Limit (38);
+- Present PWM (124) [885 = 100 %], an estimate: current over stall current plus speed over
+  no-load speed;
+- Moving (122), Moving Status (123) and Position Trajectory (140) as the firmware sets them.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import deque
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hw.control_table import ModelSpec
+from hw.servo_motion import ShaftModel
+
+__all__ = ["JointState", "TwinRecorder", "TwinShaft"]
+
+_MA_PER_UNIT = 2.69
+_PRESENT = struct.Struct("<hhii")  # Present PWM, Current, Velocity, Position (124..135)
+_I32 = struct.Struct("<i")
+
+
+class JointState(Protocol):
+    """What a shaft needs from the twin (:class:`~fpca_robot.twin.servo_twin.ServoTwin`)."""
+
+    def advance_to(self, t: float) -> None:
+        """Run the physics up to bus time ``t`` [s]."""
+
+    def joint_state(self, j: int) -> tuple[float, float, float]:
+        """``(q [rad], qdot [rad/s], actuator force [N m])`` of joint ``j``, joint side."""
+
+
+class TwinShaft(ShaftModel):
+    """A servo shaft that is a simulated joint.
+
+    Args:
+        spec: the servo model.
+        mem: the servo's control-table memory.
+        twin: the simulation it reads (see :class:`JointState`).
+        index: the joint's index in the twin.
+        offset_rad: calibration offset in the servo's frame [rad].
+        direction: +1, or -1 for a servo that turns against the joint.
+        torque_constant_nm_a: motor torque per ampere at the output [N m/A].
+        t0: bus time at which the shaft takes over [s] (the servo's own time then).
+
+    Attributes:
+        t: the servo's time [s], advanced by :meth:`move`.
+    """
+
+    def __init__(self, spec: ModelSpec, mem: bytearray, twin: JointState, index: int, *,
+                 offset_rad: float, direction: int, torque_constant_nm_a: float, t0: float):
+        super().__init__(spec, mem)
+        self.twin, self.index = twin, index
+        self.offset_rad, self.direction = float(offset_rad), int(direction)
+        self.kt = float(torque_constant_nm_a)
+        self.t = float(t0)
+        self._ticks_per_rad = spec.ticks_per_rev / (2.0 * math.pi)
+        self._center = spec.ticks_per_rev // 2
+        self._current_limit_item = "current_limit" in spec.table
+
+    @property
+    def pos(self) -> float:
+        """Position of the simulated joint [ticks] (unrounded)."""
+        q = self.twin.joint_state(self.index)[0]
+        return self._center + (self.direction * q + self.offset_rad) * self._ticks_per_rad
+
+    @pos.setter
+    def pos(self, value: float) -> None:
+        """The simulation owns the position: a write (e.g. by Reboot) changes nothing."""
+
+    @property
+    def vel(self) -> float:
+        """Velocity of the simulated joint [ticks/s]."""
+        return self.direction * self.twin.joint_state(self.index)[1] * self._ticks_per_rad
+
+    @vel.setter
+    def vel(self, value: float) -> None:
+        """The simulation owns the velocity: a write changes nothing."""
+
+    def move(self, dt: float) -> None:
+        """Run the simulation ``dt`` seconds further (to the servo's new time)."""
+        if dt > 0:
+            self.t += dt
+            self.twin.advance_to(self.t)
+
+    def stop(self) -> None:
+        """Torque went off: nothing to do, the simulated joint goes limp by itself."""
+
+    def goal_written(self) -> None:
+        """Goal Position changed: the twin reads it from memory at its next step."""
+        self.time_cap = None
+
+    def publish(self) -> None:
+        """Write the present-value registers from the simulated joint."""
+        mem = self.mem
+        q, qd, force = self.twin.joint_state(self.index)
+        d = self.direction
+        pos_f = self._center + (d * q + self.offset_rad) * self._ticks_per_rad
+        vel = d * qd * self._ticks_per_rad
+        pos = round(pos_f)
+        vel_units = round(vel / self.ticks_per_unit)
+        current_a = d * force / self.kt
+        limit = (mem[38] | mem[39] << 8) if self._current_limit_item else 1193
+        cur = max(-limit, min(limit, round(current_a * 1000.0 / _MA_PER_UNIT)))
+        duty = current_a / self.spec.stall_current_a + vel / self.vmax
+        pwm = round(885 * max(-1.0, min(1.0, duty))) if mem[64] else 0
+        _PRESENT.pack_into(mem, 124, pwm, cur, vel_units, max(-2**31, min(2**31 - 1, pos)))
+        mem[140:144] = mem[116:120]
+        moving = abs(vel_units) > _I32.unpack_from(mem, 24)[0]
+        mem[122] = 1 if moving else 0
+        in_position = abs(_I32.unpack_from(mem, 116)[0] - pos) <= 1
+        mem[123] = (0x01 if in_position else 0) | (0x02 if moving else 0)
+
+
+class TwinRecorder:
+    """Samples of the simulation state: ``(time, qpos)`` every ``every_s`` seconds.
+
+    Args:
+        every_s: sampling interval [s] of simulated time (0: every physics step).
+        max_samples: oldest samples are dropped beyond this many (the default, an hour at
+            100 Hz).
+
+    Attributes:
+        every_s: the interval [s].
+    """
+
+    def __init__(self, every_s: float = 0.01, max_samples: int = 360_000):
+        self.every_s = float(every_s)
+        self._t: deque[float] = deque(maxlen=int(max_samples))
+        self._q: deque[NDArray[np.float64]] = deque(maxlen=int(max_samples))
+        self._next = -math.inf
+
+    def offer(self, t: float, qpos: NDArray[np.float64]) -> None:
+        """Keep a copy of ``qpos`` if ``t`` [s] is due."""
+        if t + 1e-12 < self._next:
+            return
+        self._next = t + self.every_s
+        self._t.append(t)
+        self._q.append(np.array(qpos, dtype=np.float64))
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        """Sample times [s] (simulated time, from the twin's start), shape (N,)."""
+        return np.asarray(list(self._t), dtype=np.float64)
+
+    @property
+    def qpos(self) -> NDArray[np.float64]:
+        """Simulation coordinates at those times, shape (N, nq) (root first)."""
+        return np.asarray(list(self._q), dtype=np.float64).reshape(len(self._q), -1)
+
+    def clear(self) -> None:
+        """Forget every sample."""
+        self._t.clear()
+        self._q.clear()
+        self._next = -math.inf

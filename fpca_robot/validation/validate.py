@@ -1,0 +1,272 @@
+"""Validate a robot trajectory in MuJoCo against a robot description.
+
+:func:`validate_trajectory` ties a :class:`~fpca_robot.robot.config.RobotConfig` and a
+:class:`~fpca_robot.robot.trajectory.Trajectory` to the checks of :mod:`sim`: limit arrays come
+from the config, the model from the config's scene. Every check is a value against a
+threshold; *hard* checks decide ``passed`` (a failure means the trajectory must not be run
+on the robot), soft checks warn.
+
+Hard: joint position and velocity limits, self-collision, floor penetration, joint torque
+(inverse dynamics with smoothed derivatives and floor forces at the stance soles' corners,
+vs the config's torque limit), physics playback staying upright. Soft:
+acceleration (torque limit over rotor inertia), foot skating, ZMP inside the support
+polygon, physics tracking error and torso tilt.
+
+A trajectory without a root path is replayed upright above the origin with its lowest sole
+on the floor (``root_source: "floor-fit"``), a treadmill view: skating and ZMP then describe
+that view, not a walk through space.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca_robot.errors import ConfigError, TrajectoryFileError
+from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.trajectory import Trajectory
+
+__all__ = ["Prepared", "Thresholds", "format_report", "prepare", "validate_trajectory"]
+
+FloatArray = NDArray[np.float64]
+Progress = Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Thresholds of the checks that the config does not set.
+
+    Attributes:
+        penetration_mm: floor penetration tolerated [mm].
+        self_collision_mm: interpenetration of robot geoms tolerated [mm].
+        skating_mm: horizontal slip of a stance foot per step [mm].
+        zmp_fraction: fraction of supported frames whose ZMP must be inside the support.
+        zmp_outside_mm: worst ZMP distance outside the support polygon [mm].
+        tracking_rmse_rad: physics tracking RMSE [rad].
+        tilt_warn_deg: torso tilt that draws a warning [deg].
+        fall_tilt_deg: torso tilt that counts as a fall [deg].
+        fall_height_fraction: pelvis height, as a fraction of standing, that is a fall.
+    """
+
+    penetration_mm: float = 5.0
+    self_collision_mm: float = 1.0
+    skating_mm: float = 10.0
+    zmp_fraction: float = 0.95
+    zmp_outside_mm: float = 20.0
+    tracking_rmse_rad: float = 0.1
+    tilt_warn_deg: float = 20.0
+    fall_tilt_deg: float = 45.0
+    fall_height_fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A trajectory in the config's joint order, on the config's model.
+
+    Attributes:
+        model: the compiled scene (``mujoco.MjModel``).
+        joint_names: config joint order, shape (J,).
+        t: sample times [s], shape (T,).
+        q: joint angles [rad] in config order, shape (T, J).
+        qpos: model coordinates with the root path, shape (T, nq).
+        root_pos: root path [m], shape (T, 3).
+        root_quat: root orientation wxyz, shape (T, 4).
+        root_source: ``"trajectory"`` or ``"floor-fit"``.
+        fps: the trajectory's sample rate [1/s].
+    """
+
+    model: Any
+    joint_names: tuple[str, ...]
+    t: FloatArray
+    q: FloatArray
+    qpos: FloatArray
+    root_pos: FloatArray
+    root_quat: FloatArray
+    root_source: str
+    fps: float
+
+
+def _reorder(config: RobotConfig, traj: Trajectory, where: str) -> FloatArray:
+    names = list(traj.joint_names)
+    missing = [n for n in config.joint_names if n not in names]
+    extra = [n for n in names if n not in config.joint_names]
+    if missing or extra:
+        raise TrajectoryFileError(f"{where}: field 'joint_names' does not match robot "
+                                  f"{config.name}: missing {missing}, unknown {extra}")
+    cols = [names.index(n) for n in config.joint_names]
+    return np.asarray(traj.q[:, cols], dtype=np.float64)
+
+
+def prepare(config: RobotConfig, traj: Trajectory, *,
+            where: str = "<trajectory>") -> Prepared:
+    """Load the config's scene and lay the trajectory out on it.
+
+    Raises:
+        ConfigError: the config names no scene (a model with a floor).
+        TrajectoryFileError: the trajectory's joints are not the robot's.
+        sim.errors.ModelMismatchError: the scene's joints or ranges differ from the config.
+    """
+    from sim import kinematics
+    from sim import model as sim_model
+
+    if config.scene_path is None:
+        raise ConfigError(f"robot {config.name}: validation needs a scene (robot on a floor);"
+                          " set 'scene' in the [robot] table")
+    model = sim_model.load_scene(config.scene_path)
+    lower, upper = config.position_limits()
+    sim_model.check_model_against_limits(model, config.joint_names, lower, upper,
+                                         label=str(config.scene_path))
+    q = _reorder(config, traj, where)
+    names = config.joint_names
+    if traj.root_pos is not None:
+        root_pos = np.asarray(traj.root_pos, dtype=np.float64)
+        root_quat = (np.tile([1.0, 0.0, 0.0, 0.0], (traj.n_frames, 1))
+                     if traj.root_quat is None else np.asarray(traj.root_quat))
+        source = "trajectory"
+    else:
+        root_pos, root_quat = kinematics.floor_fit_root(model, q, names,
+                                                        root_quat=traj.root_quat)
+        source = "floor-fit"
+    qpos = kinematics.trajectory_qpos(model, q, names, root_pos, root_quat)
+    return Prepared(model, names, np.asarray(traj.t, dtype=np.float64), q, qpos, root_pos,
+                    root_quat, source, float(traj.fps))
+
+
+def _acceleration_limits(config: RobotConfig, model: Any) -> FloatArray:
+    """Acceleration limits [rad/s^2]: torque limit over the joint's rotor inertia (armature).
+
+    The most a servo could accelerate with no load at all; a joint without armature has none.
+    """
+    from sim.model import joint_addresses
+
+    addr = joint_addresses(model, list(config.joint_names))
+    armature = np.array([model.dof_armature[addr[n].dof_adr] for n in config.joint_names])
+    with np.errstate(divide="ignore"):
+        return np.where(armature > 0, config.torque_limits() / np.maximum(armature, 1e-300),
+                        np.inf)
+
+
+def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool = True,
+                        thresholds: Thresholds | None = None, where: str = "<trajectory>",
+                        progress: Progress | None = None) -> dict[str, Any]:
+    """Run every check of a trajectory on the robot.
+
+    Args:
+        config: the robot.
+        traj: the trajectory (any joint order; the robot's joints exactly).
+        physics: also run physics playback.
+        thresholds: thresholds not given by the config.
+        where: how messages name the trajectory (its file).
+        progress: called with frames done (kinematics, then physics: 2T in all, or T).
+
+    Returns:
+        The report: ``checks`` (list of ``{name, value, threshold, unit, passed, hard, op,
+        detail}``), ``passed`` (every hard check passed), ``hard_failures``, ``warnings``
+        (soft checks that failed), ``fell_at_s`` (``None`` if upright or no physics),
+        ``physics`` (playback figures or ``None``), ``peak_torque_nm`` and
+        ``stall_torque_nm`` per joint, ``unsupported_root_wrench`` (the largest root force
+        [N] and moment [N m] that floor forces inside the stance soles' friction cones
+        could not supply), ``root_source``, ``frames``, ``fps``, ``duration_s``,
+        ``robot``, ``thresholds``.
+    """
+    from fpca_robot.validation.stance import foot_stance
+    from sim import checks, kinematics, playback, support, torques
+    from sim import model as sim_model
+
+    th = thresholds or Thresholds()
+    prep = prepare(config, traj, where=where)
+    model, names, t, q = prep.model, prep.joint_names, prep.t, prep.q
+    rep = kinematics.replay(model, prep.qpos, contacts=True, progress=progress)
+    stance = foot_stance(rep, t)
+    stall = np.array([config.servo_models[j.model].stall_torque_nm for j in config.joints])
+    terms = torques.joint_torque_terms(model, prep.qpos, t, names, stance=stance)
+    tau = terms.torque
+    results = [
+        checks.check_position_limits(q, t, names, *config.position_limits()),
+        checks.check_velocity_limits(q, t, names, config.velocity_limits()),
+        checks.check_acceleration_limits(q, t, names, _acceleration_limits(config, model)),
+        checks.check_self_collision(model, rep, t, tolerance_mm=th.self_collision_mm),
+        checks.check_floor_penetration(model, rep, t, threshold_mm=th.penetration_mm),
+        support.check_foot_skating(rep, t, stance, threshold_mm=th.skating_mm),
+        *support.check_zmp(rep, t, stance, min_fraction=th.zmp_fraction,
+                           max_outside_mm=th.zmp_outside_mm),
+        torques.check_joint_torques(tau, t, names, config.torque_limits(), stall_torque=stall,
+                                    damping_torque=terms.damping),
+    ]
+    phys: dict[str, Any] | None = None
+    fell_at: float | None = None
+    if physics:
+        standing = sim_model.pelvis_height_on_floor(model, config.standing_dict())
+        result = playback.play(model, t, q, names, root_pos0=prep.root_pos[0],
+                               root_quat0=prep.root_quat[0], standing_height=standing,
+                               tilt_limit_deg=th.fall_tilt_deg,
+                               height_fraction=th.fall_height_fraction, progress=progress)
+        results += playback.physics_checks(result, float(t[-1] - t[0]),
+                                           rmse_threshold_rad=th.tracking_rmse_rad,
+                                           tilt_threshold_deg=th.tilt_warn_deg)
+        fell_at = result.fell_at_s
+        phys = {"fell": result.fell, "fell_at_s": result.fell_at_s,
+                "fall_reason": result.fall_reason, "max_tilt_deg": result.max_tilt_deg,
+                "tracking_rmse_rad": result.tracking_rmse_rad,
+                "per_joint_rmse_rad": result.per_joint_rmse_rad,
+                "standing_height_m": result.standing_height,
+                "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
+                "realtime_factor": result.realtime_factor, "mujoco_warnings": result.warnings}
+    hard_fail = [c.name for c in results if c.hard and not c.passed]
+    return {
+        "robot": config.name,
+        "trajectory": where,
+        "frames": int(t.shape[0]),
+        "fps": prep.fps,
+        "duration_s": float(t[-1] - t[0]),
+        "root_source": prep.root_source,
+        "checks": [c.as_dict() for c in results],
+        "passed": not hard_fail,
+        "hard_failures": hard_fail,
+        "warnings": [c.name for c in results if not c.hard and not c.passed],
+        "fell_at_s": fell_at,
+        "physics": phys,
+        "peak_torque_nm": dict(zip(names, np.abs(tau).max(axis=0).tolist(), strict=True)),
+        "stall_torque_nm": dict(zip(names, stall.tolist(), strict=True)),
+        "unsupported_root_wrench": {
+            "max_force_n": float(terms.residual_force.max(initial=0.0)),
+            "max_moment_nm": float(terms.residual_moment.max(initial=0.0))},
+        "thresholds": asdict(th),
+    }
+
+
+def _num(x: float) -> str:
+    if not math.isfinite(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.4g}"
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """A readable table of a :func:`validate_trajectory` report."""
+    lines = [f"{report['trajectory']} on {report['robot']}: {report['frames']} frames at "
+             f"{report['fps']:g} fps ({report['duration_s']:.2f} s), root path: "
+             f"{report['root_source']}", ""]
+    head = f"{'check':<22}{'value':>11} {'':<2}{'threshold':>10} {'unit':<9}{'kind':<6}result"
+    lines += [head, "-" * len(head)]
+    for c in report["checks"]:
+        verdict = "ok" if c["passed"] else ("FAIL" if c["hard"] else "warn")
+        lines.append(f"{c['name']:<22}{_num(c['value']):>11} {c['op']:<2}"
+                     f"{_num(c['threshold']):>10} {c['unit']:<9}"
+                     f"{'hard' if c['hard'] else 'soft':<6}{verdict}")
+        if c["detail"] and (not c["passed"] or c["name"] in ("joint_torque", "physics_upright")):
+            lines.append(f"{'':<4}{c['detail']}")
+    lines.append("")
+    phys = report["physics"]
+    if phys is not None:
+        lines.append(f"physics: {phys['sim_time_s']:.2f} s simulated in "
+                     f"{phys['wall_time_s']:.2f} s ({phys['realtime_factor']:.0f}x real time)")
+    verdict = "PASSED" if report["passed"] else \
+        f"FAILED ({', '.join(report['hard_failures'])})"
+    warn = f"; warnings: {', '.join(report['warnings'])}" if report["warnings"] else ""
+    lines.append(f"result: {verdict}{warn}")
+    return "\n".join(lines)
