@@ -23,7 +23,7 @@ from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget import RetargetResult, retarget
 from fpca_robot.retarget.ik import foot_errors, foot_targets, robot_legs, solve_ik
 from fpca_robot.retarget.mapping import map_angles
-from fpca_robot.robot.config import load_robot
+from fpca_robot.robot import load_robot
 
 GMR_FPS = (35.0, 70.0)
 TARGET_IK_FPS = 1000.0

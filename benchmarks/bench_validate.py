@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from _timing import best as best_of
 
-from fpca_robot.robot.config import load_robot
+from fpca_robot.robot import load_robot
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
 from fpca_robot.validation.stance import foot_stance
 from fpca_robot.validation.validate import prepare

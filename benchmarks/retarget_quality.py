@@ -29,7 +29,8 @@ from fpca_robot.demo.family import generate_clip
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.validation.validate import validate_trajectory
 
 FAMILIES = ("walk", "jog", "shuffle", "upstairs")

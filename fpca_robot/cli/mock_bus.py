@@ -62,7 +62,7 @@ def _servos_from_args(args: argparse.Namespace) -> tuple[list[tuple[int, str]], 
     baud = args.baud
     if args.robot is not None:
         try:
-            from fpca_robot.robot.config import load_robot
+            from fpca_robot.robot import load_robot
         except ImportError as exc:  # pragma: no cover - ships with the package
             raise ConfigError(f"--robot needs fpca_robot.robot.config: {exc}") from exc
         robot = load_robot(args.robot, require_mjcf=False)
@@ -120,7 +120,7 @@ def _run_twin(args: argparse.Namespace) -> int:
     """Serve the servo twin (the servos bound to the simulated robot) until a signal."""
     if args.robot is None:
         raise ConfigError("--twin needs --robot CONFIG (the joints, servo IDs and MJCF to bind)")
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
 
     robot = load_robot(args.robot)

@@ -106,7 +106,7 @@ def run_scan(args: argparse.Namespace) -> int:
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
     """The robot, the servo group, and the trajectory's times and columns in group order."""
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
     from hw.units import ServoGroup
 

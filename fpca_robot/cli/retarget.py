@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     from fpca_robot.motion.bvh import read_bvh
     from fpca_robot.retarget import retarget
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import save_trajectory
 
     with tqdm(total=3, desc="retarget", unit="step", disable=None, leave=False) as bar:

@@ -78,7 +78,7 @@ def _table(summary: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Load the config, check it against its MJCF, print the result."""
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
 
     config = load_robot(args.config)
     summary = config.summary()

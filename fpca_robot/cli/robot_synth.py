@@ -140,7 +140,7 @@ def run_robot_synth(args: argparse.Namespace) -> int:
     from fpca_robot.errors import SynthesisError
     from fpca_robot.model.limits_qp import respect_limits
     from fpca_robot.model.robot_model import RobotMotionModel
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import Trajectory, save_trajectory
 
     if Path(args.output).suffix.lower() != ".npz":
@@ -196,7 +196,7 @@ def run_robot_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from fpca_robot.model.robot_model import RobotMotionModel
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
 
     paths = _traj_paths(args.trajectories)

@@ -76,7 +76,7 @@ def _bvh(args: argparse.Namespace) -> dict[str, Any]:
 def _trajectory(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.root_estimate import estimate_trajectory_root, trajectory_with_root
     from fpca_robot.robot.trajectory import load_trajectory, save_trajectory
     from sim.model import load_model

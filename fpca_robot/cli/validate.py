@@ -67,7 +67,7 @@ examples:
 
 
 def _load(args: argparse.Namespace) -> tuple[Any, Any]:
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
 
     return load_robot(args.robot), load_trajectory(args.trajectory)

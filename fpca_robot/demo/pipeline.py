@@ -197,7 +197,7 @@ def _plain(value: Any) -> Any:
 def step_data(state: DemoState) -> None:
     """Generate the built-in gait family."""
     from fpca_robot.demo.family import ALL_FAMILIES, generate_family
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
 
     opts = state.options
     state.robot = load_robot(opts.robot)

@@ -36,7 +36,6 @@ __all__ = [
     "RobotConfig",
     "ServoModel",
     "bus_field_problem",
-    "load_robot",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -381,19 +380,3 @@ class RobotConfig:
                        for j, q in zip(self.joints, self.standing_pose, strict=True)],
             "maps": list(self.conventions),
         }
-
-
-def load_robot(path_or_name: str | Path = "op3", *, require_mjcf: bool = True) -> RobotConfig:
-    """Load and validate a robot description.
-
-    Args:
-        path_or_name: a TOML file, or a name such as ``"op3"`` for the repository's
-            ``configs/op3.toml``.
-        require_mjcf: check that the MJCF (and scene) files the config names exist.
-
-    Raises:
-        ConfigError: the message names the file, the table and the key at fault.
-    """
-    from fpca_robot.robot.config_toml import parse_robot_file, resolve_config_path
-
-    return parse_robot_file(resolve_config_path(path_or_name), require_mjcf=require_mjcf)

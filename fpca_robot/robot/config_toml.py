@@ -23,15 +23,15 @@ from fpca_robot.robot.config import (
     ServoModel,
     bus_field_problem,
 )
-from fpca_robot.robot.servos import rpm_to_rad_s
+from fpca_robot.robot.servos import check_control_table, rpm_to_rad_s
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["CONFIG_DIR", "PACKAGE_SCHEME", "parse_robot_file", "resolve_config_path",
-           "resolve_resource"]
+__all__ = ["CONFIG_DIR", "PACKAGE_SCHEME", "load_robot", "parse_robot_file",
+           "resolve_config_path", "resolve_resource"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 """The repository's robot descriptions (``op3.toml``, ``template.toml``)."""
@@ -153,6 +153,7 @@ def _servo_models(path: Path, data: object) -> dict[str, ServoModel]:
         t = _Table(path, f"servo_models.{name}", table,
                    {"model_number", "stall_torque_nm", "no_load_speed_rpm", "voltage_v"},
                    {"model_number", "stall_torque_nm", "no_load_speed_rpm"})
+        check_control_table(name, t.integer("model_number"), f"{path}: [servo_models.{name}]")
         models[name] = ServoModel(
             name, t.integer("model_number"), t.positive("stall_torque_nm"),
             rpm_to_rad_s(t.positive("no_load_speed_rpm")), t.positive("voltage_v", 12.0))
@@ -298,3 +299,16 @@ def parse_robot_file(path: Path, *, require_mjcf: bool = True) -> RobotConfig:
         velocity_margin=margins["velocity_margin"], torque_margin=margins["torque_margin"],
         description=description,
         source=path)
+
+def load_robot(path_or_name: str | Path = "op3", *, require_mjcf: bool = True) -> RobotConfig:
+    """Load and validate a robot description.
+
+    Args:
+        path_or_name: a TOML file, or a name such as ``"op3"`` for the repository's
+            ``configs/op3.toml``.
+        require_mjcf: check that the MJCF (and scene) files the config names exist.
+
+    Raises:
+        ConfigError: the message names the file, the table and the key at fault.
+    """
+    return parse_robot_file(resolve_config_path(path_or_name), require_mjcf=require_mjcf)

@@ -1,7 +1,10 @@
 """Figures of the Dynamixel servo models a robot description may name.
 
-A config can add models of its own in a ``[servo_models.NAME]`` table; these are the ones
-known without it (ROBOTIS e-manual: stall torque and no-load speed at the quoted voltage).
+The figures come from :mod:`hw.control_table` (ROBOTIS e-manual: stall torque and no-load
+speed at 12 V), the one source of servo facts. A config can add models of its own in a
+``[servo_models.NAME]`` table (the same servo at another supply voltage, say), but only
+with a model number whose control table :mod:`hw` knows, so the bus and the emulator can
+drive it.
 """
 
 from __future__ import annotations
@@ -12,8 +15,13 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 from fpca_robot.errors import ConfigError
+from hw.control_table import MODELS
 
-__all__ = ["SERVO_MODELS", "ServoModel", "rpm_to_rad_s"]
+__all__ = ["SERVO_MODELS", "TABLE_VOLTAGE_V", "ServoModel", "check_control_table",
+           "rpm_to_rad_s"]
+
+TABLE_VOLTAGE_V = 12.0
+"""Supply voltage the figures of :mod:`hw.control_table` are quoted at [V]."""
 
 
 def rpm_to_rad_s(rpm: float) -> float:
@@ -47,15 +55,28 @@ class ServoModel:
                                   "positive number")
 
 
-# ROBOTIS e-manual figures (stall torque / no-load speed at the quoted voltage).
 SERVO_MODELS: Mapping[str, ServoModel] = MappingProxyType({
-    m.name: m for m in (
-        ServoModel("XM430-W350", 1020, 4.1, rpm_to_rad_s(46.0), 12.0),
-        ServoModel("XM430-W210", 1030, 3.0, rpm_to_rad_s(77.0), 12.0),
-        ServoModel("XL430-W250", 1060, 1.5, rpm_to_rad_s(57.0), 12.0),
-        ServoModel("XM540-W270", 1120, 10.6, rpm_to_rad_s(39.0), 12.0),
-        ServoModel("XL330-M288", 1200, 0.52, rpm_to_rad_s(103.0), 5.0),
-        ServoModel("XL-320", 350, 0.39, rpm_to_rad_s(114.0), 7.4),
-    )
+    name: ServoModel(name, spec.model_number, spec.stall_torque_nm, spec.no_load_speed_rad_s,
+                     TABLE_VOLTAGE_V)
+    for name, spec in MODELS.items()
 })
-"""Servo models known without a ``[servo_models]`` table in the config."""
+"""Servo models known without a ``[servo_models]`` table in the config: every model
+:mod:`hw.control_table` has a control table for, with its figures (the one source)."""
+
+
+def check_control_table(name: str, model_number: int, where: str) -> None:
+    """Raise :class:`ConfigError` unless :mod:`hw` knows the model number's control table.
+
+    A servo the bus cannot address (and the emulator cannot emulate) is refused when the
+    config is read, not when streaming starts.
+
+    Args:
+        name: the servo model's name in the config.
+        model_number: its Model Number register value.
+        where: file and table, for the message.
+    """
+    known = {spec.model_number: spec.name for spec in MODELS.values()}
+    if model_number not in known:
+        listed = ", ".join(f"{n} ({v})" for n, v in sorted(known.items()))
+        raise ConfigError(f"{where}: servo model {name} has model number {model_number}, "
+                          f"which has no control table here; expected one of {listed}")

@@ -133,7 +133,7 @@ def load_setup(model_path: str, robot: str, options: SweepOptions) -> SweepSetup
         SweepError: a robot model whose joints are not the robot's, or bad options.
     """
     from fpca_robot.model.robot_file import FORMAT as ROBOT_FORMAT
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
 
     if options.method not in ("map", "ik"):
         raise SweepError(f"method {options.method!r}: expected map or ik")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fpca_robot.cli import main
-from fpca_robot.robot.config import load_robot
+from fpca_robot.robot import load_robot
 from hw.bus import DynamixelBus
 from hw.emulator import VirtualBus
 from hw.ports import PtyBridge

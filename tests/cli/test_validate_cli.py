@@ -12,7 +12,8 @@ import validation_cases as cases
 from fpca_robot.cli import main
 from fpca_robot.demo.family import generate_clip
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import save_trajectory
 
 

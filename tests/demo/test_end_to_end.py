@@ -38,7 +38,8 @@ from fpca_robot.demo.family import generate_family
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.synthesis import Synthesizer
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.twin.servo_twin import ServoTwin
 from hw.bus import DynamixelBus
 from hw.ports import EmulatedPortHandler

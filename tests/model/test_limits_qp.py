@@ -28,7 +28,7 @@ from fpca_robot.model.limit_constraints import build_constraints
 from fpca_robot.model.limits_qp import respect_limits
 from fpca_robot.model.robot_model import RobotMotionModel
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import load_robot
+from fpca_robot.robot import load_robot
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
 
 ROBOT = load_robot("op3")

@@ -20,7 +20,7 @@ from fpca_robot.demo.family import generate_family
 from fpca_robot.errors import FitError, ModelFileError, SynthesisError
 from fpca_robot.model.robot_model import RobotMotionModel, clip_duration
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import load_robot
+from fpca_robot.robot import load_robot
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory, save_trajectory
 
 

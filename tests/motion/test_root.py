@@ -538,7 +538,7 @@ def test_motion_with_root_moves_the_pelvis(bandai_dir: Path) -> None:
 
 @pytest.fixture(scope="module")
 def op3_model() -> Any:
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from sim.model import load_model
     return load_model(load_robot("op3").mjcf_path)
 

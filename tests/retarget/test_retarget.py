@@ -23,7 +23,8 @@ from fpca_robot.retarget.calibration import calibrate
 from fpca_robot.retarget.ik import foot_errors, foot_targets, load_fixed_base, robot_legs, solve_ik
 from fpca_robot.retarget.limits import JointLimits, apply_limits, velocity_ratio
 from fpca_robot.retarget.mapping import map_angles
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
 
 TOL = 1e-9

@@ -29,7 +29,8 @@ from fpca_robot.retarget.clearance import separate_feet
 from fpca_robot.retarget.ik import FootTargets
 from fpca_robot.retarget.limits import apply_limits, retime_periodic, velocity_ratio
 from fpca_robot.retarget.smoothing import close_cycle, limit_acceleration, second_difference
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
 from sim import checks, kinematics
 from sim import model as sim_model

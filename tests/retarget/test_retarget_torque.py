@@ -17,7 +17,8 @@ from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget import RetargetResult, retarget
 from fpca_robot.retarget.limits import retime_trajectory, velocity_ratio
 from fpca_robot.retarget.torque_scale import peak_torque, torque_time_scale
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 from fpca_robot.validation.validate import validate_trajectory
 

@@ -12,14 +12,8 @@ import numpy as np
 import pytest
 
 from fpca_robot.errors import ConfigError
-from fpca_robot.robot.config import (
-    SERVO_MODELS,
-    BusSpec,
-    JointSpec,
-    MapEntry,
-    RobotConfig,
-    load_robot,
-)
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import SERVO_MODELS, BusSpec, JointSpec, MapEntry, RobotConfig
 from fpca_robot.robot.config_toml import CONFIG_DIR, resolve_resource
 
 OP3_TOML = CONFIG_DIR / "op3.toml"
@@ -375,9 +369,9 @@ def test_robotconfig_rejects_duplicates_and_bad_poses(op3: RobotConfig) -> None:
 def test_template_parses_and_documents_a_second_servo_model() -> None:
     robot = load_robot(TEMPLATE_TOML, require_mjcf=False)
     assert robot.joint_names == ("shoulder", "elbow")
-    assert robot.joint("elbow").model == "MY-SERVO"
+    assert robot.joint("elbow").model == "XM430-W350-14V8"
     assert robot.velocity_limits()[1] == 5.0
-    assert robot.torque_limits()[1] == pytest.approx(0.8 * 2.0)
+    assert robot.torque_limits()[1] == pytest.approx(0.8 * 4.8)
     assert robot.standing_dict() == {"shoulder": 0.0, "elbow": 0.3}
     assert robot.joint_map("builtin")["elbow"].source == "RightForeArm"
 
@@ -385,3 +379,36 @@ def test_template_parses_and_documents_a_second_servo_model() -> None:
 def test_template_needs_its_mjcf() -> None:
     with pytest.raises(ConfigError, match=r"template.toml: \[robot\] mjcf: file .* not found"):
         load_robot("template")
+
+
+# --- one source of servo facts --------------------------------------------------------------
+
+def test_config_servo_figures_are_hw_tables() -> None:
+    """Every built-in servo model's figures are those of hw's control tables."""
+    from hw.control_table import MODELS, model_spec
+
+    robot = load_robot("op3")
+    assert set(robot.servo_models) >= set(MODELS)
+    for joint in robot.joints:
+        spec = model_spec(robot.servo_models[joint.model].model_number)
+        figures = robot.servo_models[joint.model]
+        assert spec.name == joint.model
+        assert figures.stall_torque_nm == spec.stall_torque_nm
+        assert figures.no_load_speed_rad_s == spec.no_load_speed_rad_s
+        assert joint.max_velocity_rad_s <= spec.no_load_speed_rad_s
+        assert joint.max_torque_nm <= spec.stall_torque_nm
+
+
+def test_a_servo_without_a_control_table_is_refused(tmp_path: Path) -> None:
+    text = TEMPLATE_TOML.read_text().replace("model_number = 1020", "model_number = 350")
+    path = tmp_path / "xl320.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"servo_models\.XM430-W350-14V8\]: servo model "
+                       r"XM430-W350-14V8 has model number 350, which has no control table"):
+        load_robot(path, require_mjcf=False)
+    for name in ("XL-320", "XL330-M288"):
+        text = TEMPLATE_TOML.read_text()
+        assert 'model = "XM430-W350" ' in text
+        path.write_text(text.replace('model = "XM430-W350" ', f'model = "{name}" ', 1))
+        with pytest.raises(ConfigError, match=f"'{name}'|{name}"):
+            load_robot(path, require_mjcf=False)

@@ -19,7 +19,8 @@ from PIL import Image
 
 from fpca_robot.demo.family import generate_clip
 from fpca_robot.retarget import retarget
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import save_trajectory
 from sim.model import load_scene
 from sim.render import RenderError, frame_indices, render_video

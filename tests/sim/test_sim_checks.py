@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import validation_cases as cases
 
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 from fpca_robot.validation.stance import foot_stance
 from fpca_robot.validation.validate import prepare, validate_trajectory

@@ -8,7 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from sim import model as sm
 from sim.errors import ModelMismatchError, SimError
 

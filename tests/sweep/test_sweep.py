@@ -37,7 +37,7 @@ def robot_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fpca_robot.demo.family import generate_family
     from fpca_robot.model.robot_model import RobotMotionModel
     from fpca_robot.retarget import retarget
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
 
     robot = load_robot("op3")
     clips = generate_family(families=("walk",), clips_per_family=4, seed=5, fps=30.0)
@@ -165,7 +165,7 @@ def test_a_point_matches_synthesize_retarget_validate_by_hand(swept: dict[int, P
     from fpca_robot.model.motion_model import MotionModel
     from fpca_robot.model.synthesis import Synthesizer
     from fpca_robot.retarget import retarget
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
     from fpca_robot.validation.validate import validate_trajectory
 
     report = json.loads((swept[1] / "sweep.json").read_text())
@@ -185,7 +185,7 @@ def test_a_point_matches_synthesize_retarget_validate_by_hand(swept: dict[int, P
 
 
 def test_robot_model_sweep_respects_limits(robot_model: Path, tmp_path: Path) -> None:
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot import load_robot
 
     rc = main(["sweep", str(robot_model), "--grid", "-8:8:2,0:0:1", "--no-physics",
                "--respect-limits", "--duration", "1.6", "--jobs", "1", "--cycles", "1",

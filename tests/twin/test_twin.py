@@ -23,7 +23,8 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
-from fpca_robot.robot.config import RobotConfig, load_robot
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
 from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
 from hw.errors import BusError
 from hw.ports import EmulatedPortHandler
