@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -11,7 +12,7 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write", "save_npz_atomic"]
+__all__ = ["atomic_path", "atomic_write", "json_ready", "save_npz_atomic"]
 
 
 def _umask() -> int:
@@ -60,3 +61,27 @@ def save_npz_atomic(path: str | os.PathLike[str], **arrays: Any) -> None:
     """Write arrays to an ``.npz`` file atomically (no pickles: object arrays refused)."""
     with atomic_write(path, "wb") as fh:
         np.savez(fh, **arrays)
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` in plain JSON types, with every non-finite float as ``None``.
+
+    Numpy scalars and arrays become Python numbers and lists, paths strings, tuples lists
+    (JSON has no inf or NaN). Dicts and lists are copied recursively (keys become strings);
+    other values are returned as they are.
+    """
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value

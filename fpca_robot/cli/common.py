@@ -7,12 +7,10 @@ the numerical modules.
 from __future__ import annotations
 
 import argparse
-import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-__all__ = ["BASIS_KINDS", "expand_folders", "finite_json", "int_at_least", "parse_floats"]
+__all__ = ["BASIS_KINDS", "expand_folders", "int_at_least", "parse_floats"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -85,18 +83,3 @@ def parse_floats(text: str, what: str) -> list[float]:
     if not values:
         raise SynthesisError(f"{what} {text!r}: no numbers")
     return values
-
-
-def finite_json(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by ``None`` (JSON has no inf/NaN).
-
-    Dicts and lists (tuples become lists) are copied recursively; other values are
-    returned as they are.
-    """
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite_json(v) for v in value]
-    return value

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fpca_robot.cli.common import finite_json
+from fpca_robot.fileio import json_ready
 
 __all__ = ["register", "run", "sweep_json", "sweep_table"]
 
@@ -106,7 +106,7 @@ def sweep_json(result: Any, model_path: str) -> dict[str, Any]:
                "error": p.error} for p in result.points]
     per_check = {n: sum(1 for p in result.points for c in p.checks
                         if c["name"] == n and c["passed"]) for n in names}
-    return finite_json({
+    return json_ready({
         "model": model_path, "kind": result.kind, "robot": result.robot,
         "grid": {"spec": result.grid.spec, "axes_sd": [list(a) for a in result.grid.axes],
                  "shape": list(result.grid.shape)},

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from fpca_robot.cli.common import finite_json
+from fpca_robot.fileio import json_ready
 
 __all__ = ["register", "run_render", "run_validate", "run_view"]
 
@@ -86,7 +86,7 @@ def run_validate(args: argparse.Namespace) -> int:
               file=sys.stderr) as bar:
         report = validate_trajectory(config, traj, physics=not args.no_physics,
                                      where=str(args.trajectory), progress=bar.update)
-    text = json.dumps(finite_json(report), indent=2, allow_nan=False)
+    text = json.dumps(json_ready(report), indent=2, allow_nan=False)
     if args.json == "-":
         print(text)
     else:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from fpca_robot.demo.pipeline import DemoState
+    from fpca_robot.demo.state import DemoState
 
 __all__ = ["stream_all", "stream_one"]
 
