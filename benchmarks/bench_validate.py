@@ -19,9 +19,9 @@ import numpy as np
 from _timing import best as best_of
 
 from fpca_robot.robot import load_robot
+from fpca_robot.robot.scene import prepare
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
 from fpca_robot.validation.stance import foot_stance
-from fpca_robot.validation.validate import prepare
 from sim import kinematics, playback, render, torques
 
 REPEATS = 3

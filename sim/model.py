@@ -28,12 +28,15 @@ __all__ = [
     "JointAddress",
     "check_actuators",
     "check_model_against_limits",
+    "fixed_base_spec",
     "geom_bottom_z",
     "hinge_joint_names",
     "joint_addresses",
     "joint_ranges",
+    "load_fixed_base",
     "load_model",
     "load_scene",
+    "load_with_stand",
     "pelvis_height_on_floor",
     "qpos_indices",
     "root_joint",
@@ -91,6 +94,65 @@ def load_model(path: str | Path | None = None) -> mujoco.MjModel:
     except ValueError as exc:
         detail = " ".join(str(exc).split())
         raise SimError(f"{target}: MJCF does not compile: {detail}") from None
+
+
+def _spec(path: str | Path) -> mujoco.MjSpec:
+    target = Path(path)
+    if not target.is_file():
+        raise SimError(f"MJCF file {target} not found")
+    try:
+        return mujoco.MjSpec.from_file(str(target))
+    except ValueError as exc:
+        raise SimError(f"{target}: MJCF does not load: {' '.join(str(exc).split())}") from None
+
+
+def _compile(spec: mujoco.MjSpec, path: str | Path) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        detail = " ".join(str(exc).split())
+        raise SimError(f"{path}: MJCF does not compile: {detail}") from None
+
+
+def fixed_base_spec(path: str | Path) -> mujoco.MjSpec:
+    """An MJCF file as a spec with its free joints removed (the root body fixed in the world).
+
+    Raises:
+        SimError: if the file is missing or does not load (the message names it).
+    """
+    spec = _spec(path)
+    for joint in list(spec.joints):
+        if joint.type == mujoco.mjtJoint.mjJNT_FREE:
+            spec.delete(joint)
+    return spec
+
+
+def load_fixed_base(path: str | Path) -> mujoco.MjModel:
+    """Compile an MJCF file with its free joints removed (see :func:`fixed_base_spec`).
+
+    Raises:
+        SimError: if the file is missing or does not compile (the message names it).
+    """
+    return _compile(fixed_base_spec(path), path)
+
+
+def load_with_stand(path: str | Path, *, torso: str = "torso",
+                    stand_body: str = "stand") -> mujoco.MjModel:
+    """Compile an MJCF scene with a mocap body ``stand_body`` welded to ``torso``.
+
+    The weld's relative pose is left at zero: whoever places the stand sets it (a robot
+    held where it stands). The weld is the model's last equality constraint.
+
+    Raises:
+        SimError: if the file is missing, does not compile, or has no body ``torso``.
+    """
+    spec = _spec(path)
+    if spec.body(torso) is None:
+        raise SimError(f"{path}: no body {torso!r} to weld a stand to")
+    spec.worldbody.add_body(name=stand_body, mocap=True)
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                      name1=torso, name2=stand_body, name=f"{stand_body}_weld")
+    return _compile(spec, path)
 
 
 def load_scene(path: str | Path | None = None) -> mujoco.MjModel:

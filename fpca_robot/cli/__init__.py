@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "validate",
     "sweep",
     "mock_bus",
+    "scan",
     "play",
 )
 

@@ -7,10 +7,14 @@ the numerical modules.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import sys
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["BASIS_KINDS", "expand_folders", "int_at_least", "parse_floats"]
+__all__ = ["BASIS_KINDS", "baud_rate", "expand_folders", "int_at_least", "parse_floats",
+           "warnings_as_lines"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -83,3 +87,23 @@ def parse_floats(text: str, what: str) -> list[float]:
     if not values:
         raise SynthesisError(f"{what} {text!r}: no numbers")
     return values
+
+
+@contextmanager
+def warnings_as_lines(command: str) -> Iterator[None]:
+    """Show warnings (USB latency timer, read-mode fallback) as one line each on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for w in caught:
+                print(f"fpca-robot {command}: warning: {w.message}", file=sys.stderr)
+
+
+def baud_rate(text: str) -> int:
+    """A baud rate argument [bit/s] (``2000000`` or ``2_000_000``)."""
+    try:
+        return int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a baud rate in bit/s") from None

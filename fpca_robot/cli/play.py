@@ -1,7 +1,6 @@
-"""``fpca-robot scan`` and ``fpca-robot play``: the servo bus from the command line.
+"""``fpca-robot play``: a robot trajectory streamed to the servos.
 
-``scan`` lists the servos on a port (IDs, models, firmware, position limits, hardware
-errors). ``play`` streams a robot trajectory (``.npz``: ``t``, ``q``, ``joint_names``) to
+``play`` streams a robot trajectory (``.npz``: ``t``, ``q``, ``joint_names``) to
 the robot's servos at a fixed rate, on a real port or on the emulator (``--mock``), with a
 safe start and stop, and reports timing statistics.
 """
@@ -12,25 +11,16 @@ import argparse
 import json
 import sys
 import time
-import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fpca_robot.cli.common import int_at_least
+from fpca_robot.cli.common import baud_rate, int_at_least, warnings_as_lines
 from fpca_robot.errors import TrajectoryFileError
 
-__all__ = ["register", "run_play", "run_scan"]
-
-_SCAN_EPILOG = """\
-examples:
-  fpca-robot scan --port /dev/ttyUSB0                 servos at 2 Mbps (the OP3's rate)
-  fpca-robot scan --port /dev/ttyUSB0 --baud 57600    factory-default servos
-  fpca-robot scan --port /dev/pts/3 --json            the emulator of 'fpca-robot mock-bus'
-"""
+__all__ = ["register", "run_play"]
 
 _PLAY_EPILOG = """\
 examples:
@@ -47,61 +37,6 @@ after a fault (hardware error, lost servo, tracking error) torque goes off. Exit
 """
 
 _EXIT = {"completed": 0, "interrupted": 130, "terminated": 130}
-
-
-@contextmanager
-def _warnings_as_lines(command: str) -> Iterator[None]:
-    """Show warnings (USB latency timer, read-mode fallback) as one line each on stderr."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            yield
-        finally:
-            for w in caught:
-                print(f"fpca-robot {command}: warning: {w.message}", file=sys.stderr)
-
-
-def run_scan(args: argparse.Namespace) -> int:
-    """List the servos on a port."""
-    from hw.bus import ADDR, DynamixelBus, describe_hardware_error
-    from hw.errors import BusTimeoutError
-    from hw.units import CENTER_TICK, rad_per_tick
-
-    rows: list[dict[str, Any]] = []
-    with _warnings_as_lines("scan"), DynamixelBus(args.port, baud=args.baud,
-                                                  torque_off_on_close=False) as bus:
-        found = bus.scan()
-        if not found:
-            raise BusTimeoutError(f"no servo answers on {args.port} at {args.baud} bps (check "
-                                  "power, wiring and the baud rate)")
-        for info in found:
-            sid = info.servo_id
-            lo, hi = bus.read(sid, ADDR["min_position"], 4), bus.read(sid, ADDR["max_position"], 4)
-            hw_err = bus.read(sid, ADDR["hardware_error"], 1)
-            rows.append({
-                "id": sid, "model": info.model, "model_number": info.model_number,
-                "firmware": info.firmware,
-                "min_position_ticks": lo, "max_position_ticks": hi,
-                "min_position_rad": round((lo - CENTER_TICK) * rad_per_tick(), 4),
-                "max_position_rad": round((hi - CENTER_TICK) * rad_per_tick(), 4),
-                "torque": bool(bus.read(sid, ADDR["torque_enable"], 1)),
-                "operating_mode": bus.read(sid, ADDR["operating_mode"], 1),
-                "return_delay_us": 2 * bus.read(sid, ADDR["return_delay"], 1),
-                "hardware_error": hw_err,
-                "hardware_error_text": describe_hardware_error(hw_err) if hw_err else "",
-            })
-    if args.json:
-        print(json.dumps({"port": args.port, "baud": args.baud, "servos": rows}, indent=2))
-        return 0
-    print(f"{len(rows)} servo(s) on {args.port} at {args.baud} bps")
-    print(f"{'id':>3}  {'model':<11} {'fw':>3}  {'limits [rad]':<17} {'torque':<6} "
-          f"{'mode':>4} {'rdt':>5}  hardware error")
-    for r in rows:
-        limits = f"[{r['min_position_rad']:+.3f}, {r['max_position_rad']:+.3f}]"
-        print(f"{r['id']:>3}  {r['model']:<11} {r['firmware']:>3}  {limits:<17} "
-              f"{'on' if r['torque'] else 'off':<6} {r['operating_mode']:>4} "
-              f"{r['return_delay_us']:>3}us  {r['hardware_error_text'] or '-'}")
-    return 0
 
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
@@ -165,7 +100,7 @@ def run_play(args: argparse.Namespace) -> int:
                           return_delay_us=int(robot.bus.return_delay_us))
     port = _mock_port(robot, baud) if args.mock else args.port
     on_cycle, close_bar = _progress(rate)
-    with _warnings_as_lines("play"):
+    with warnings_as_lines("play"):
         bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
         print(f"fpca-robot play: streaming {len(group)} joints at {rate:g} Hz on "
               f"{'the emulator' if args.mock else args.port}; Ctrl-C stops safely",
@@ -203,27 +138,8 @@ def run_play(args: argparse.Namespace) -> int:
     return code
 
 
-def _baud(text: str) -> int:
-    try:
-        return int(text.replace("_", ""))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a baud rate in bit/s") from None
-
-
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add the ``scan`` and ``play`` subcommands."""
-    scan = subparsers.add_parser(
-        "scan", help="list the Dynamixel servos on a port",
-        description="Ping every ID on a Protocol 2.0 bus (broadcast) and list each servo's "
-        "model, firmware, position limits, torque, operating mode, Return Delay Time and "
-        "hardware error status. Nothing is written to the servos.",
-        epilog=_SCAN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    scan.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0")
-    scan.add_argument("--baud", type=_baud, default=2_000_000,
-                      help="line rate [bit/s] (default: %(default)s)")
-    scan.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    scan.set_defaults(func=run_scan)
-
+    """Add the ``play`` subcommand."""
     play = subparsers.add_parser(
         "play", help="stream a robot trajectory to the servos",
         description="Stream a robot trajectory (.npz with t [s], q [rad], joint_names) to "
@@ -240,7 +156,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                        help="stream to emulated servos in this process (real time)")
     play.add_argument("--rate", type=float, default=None, metavar="HZ",
                       help="control rate [Hz] (default: the config's, 125 for the OP3)")
-    play.add_argument("--baud", type=_baud, default=None,
+    play.add_argument("--baud", type=baud_rate, default=None,
                       help="line rate [bit/s] (default: the config's)")
     play.add_argument("--loop", type=int_at_least(1, "number of loops (1 or more)"), default=1,
                       metavar="N",

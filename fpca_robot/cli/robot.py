@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-__all__ = ["check_robot", "register", "run"]
+__all__ = ["register", "run"]
 
 _EPILOG = """\
 examples:
@@ -19,36 +19,6 @@ The check compares the config with the MJCF it names: the same hinge joints, equ
 ranges and axes, and a position actuator named after every joint. A mismatch is a one-line
 error with exit status 2.
 """
-
-
-def check_robot(config: Any) -> dict[str, Any]:
-    """Check a :class:`~fpca_robot.robot.config.RobotConfig` against its MJCF (and scene).
-
-    Returns:
-        ``{"model_check": "ok", "total_mass_kg": float, "mjcf_joints": int}``.
-
-    Raises:
-        sim.errors.ModelMismatchError: joints, ranges, axes or actuators differ.
-        sim.errors.SimError: the MJCF or the scene does not compile.
-    """
-    import mujoco
-    import numpy as np
-
-    from sim import model as sim_model
-
-    model = sim_model.load_model(config.mjcf_path)
-    label = str(config.mjcf_path)
-    lower, upper = config.position_limits()
-    axes = np.array([j.axis for j in config.joints])
-    sim_model.check_model_against_limits(model, config.joint_names, lower, upper, axes=axes,
-                                         label=label)
-    sim_model.check_actuators(model, config.joint_names, label=label)
-    if config.scene_path is not None:
-        scene = sim_model.load_scene(config.scene_path)
-        sim_model.check_model_against_limits(scene, config.joint_names, lower, upper,
-                                             label=str(config.scene_path))
-    return {"model_check": "ok", "total_mass_kg": float(mujoco.mj_getTotalmass(model)),
-            "mjcf_joints": len(sim_model.hinge_joint_names(model))}
 
 
 def _table(summary: dict[str, Any]) -> str:
@@ -82,7 +52,9 @@ def run(args: argparse.Namespace) -> int:
 
     config = load_robot(args.config)
     summary = config.summary()
-    summary.update(check_robot(config))
+    from fpca_robot.robot.scene import check_against_mjcf
+
+    summary.update(check_against_mjcf(config))
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -78,12 +78,12 @@ def _trajectory(args: argparse.Namespace) -> dict[str, Any]:
 
     from fpca_robot.robot import load_robot
     from fpca_robot.robot.root_estimate import estimate_trajectory_root, trajectory_with_root
+    from fpca_robot.robot.scene import compiled
     from fpca_robot.robot.trajectory import load_trajectory, save_trajectory
-    from sim.model import load_model
 
     _check_output(args.output, ".npz")
     traj = load_trajectory(args.motion)
-    model = load_model(load_robot(args.robot).mjcf_path)
+    model = compiled(load_robot(args.robot).mjcf_path)
     with tqdm(total=traj.n_frames, desc="foot sites", unit="frame", file=sys.stderr,
               disable=traj.n_frames < 2000, leave=False) as bar:
         result = estimate_trajectory_root(traj, model, progress=bar.update,

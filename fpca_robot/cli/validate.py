@@ -99,7 +99,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
 def _frames(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     """(model, qpos (N, nq), t (N,)) to show: the kinematic replay or the physics."""
-    from fpca_robot.validation.validate import prepare
+    from fpca_robot.robot.scene import prepare
     from sim import playback
     from sim.model import pelvis_height_on_floor
 

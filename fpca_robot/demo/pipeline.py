@@ -199,7 +199,7 @@ def step_validate(state: DemoState) -> None:
 
 def step_video(state: DemoState) -> None:
     """Render each trajectory's kinematic replay as an ``.mp4`` where rendering works."""
-    from fpca_robot.validation.validate import prepare
+    from fpca_robot.robot.scene import prepare
 
     try:
         from fpca_robot.validation.stance import frames_stance

@@ -69,29 +69,36 @@ class RobotLegs:
 
 def _fixed_base_spec(path: str) -> mujoco.MjSpec:
     """The MJCF at ``path`` as a spec with its free joints removed (torso fixed)."""
+    from sim.errors import SimError
+    from sim.model import fixed_base_spec
+
     try:
-        spec = mujoco.MjSpec.from_file(path)
-    except (ValueError, FileNotFoundError) as exc:
-        raise RetargetError(f"{path}: cannot load the robot MJCF: "
-                            f"{' '.join(str(exc).split())}") from None
-    for joint in list(spec.joints):
-        if joint.type == mujoco.mjtJoint.mjJNT_FREE:
-            spec.delete(joint)
-    return spec
+        return fixed_base_spec(path)
+    except SimError as exc:
+        raise RetargetError(f"cannot load the robot MJCF: {exc}") from None
 
 
 def load_fixed_base(robot: RobotConfig) -> mujoco.MjModel:
     """The robot's MJCF compiled with its free joints removed (torso fixed).
 
+    The model is shared (:func:`fpca_robot.robot.scene.compiled`): compiled once.
+
     Raises:
         RetargetError: the MJCF does not load, or its joints are not the config's.
+        sim.errors.ModelMismatchError: the config's joints, ranges, axes or actuators differ
+            from the MJCF's.
     """
+    from fpca_robot.robot.scene import check_against_mjcf, compiled
+    from sim.errors import ModelMismatchError, SimError
+
     path = str(robot.mjcf_path)
     try:
-        model = _fixed_base_spec(path).compile()
-    except ValueError as exc:
-        raise RetargetError(f"{path}: the robot MJCF does not compile: "
-                            f"{' '.join(str(exc).split())}") from None
+        check_against_mjcf(robot)
+        model = compiled(path, "fixed_base")
+    except ModelMismatchError:
+        raise
+    except SimError as exc:
+        raise RetargetError(f"the robot MJCF does not compile: {exc}") from None
     joints = [model.joint(j).name for j in range(model.njnt)]
     if sorted(joints) != sorted(robot.joint_names):
         missing = [n for n in robot.joint_names if n not in joints]

@@ -99,8 +99,8 @@ def peak_torque(robot: RobotConfig, traj: Trajectory) -> PeakTorque:
         ConfigError: the config names no scene.
         TrajectoryFileError: the trajectory's joints are not the robot's.
     """
+    from fpca_robot.robot.scene import prepare
     from fpca_robot.validation.stance import foot_stance
-    from fpca_robot.validation.validate import prepare
     from sim import kinematics, torques
 
     prep = prepare(robot, traj, where="<retargeted trajectory>")

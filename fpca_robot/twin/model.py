@@ -21,10 +21,6 @@ from hw.errors import BusError
 
 __all__ = ["TwinScene", "build_scene"]
 
-STAND_BODY = "twin_stand"
-"""Name of the stand (a mocap body) added with ``harness=True``."""
-
-
 @dataclass(frozen=True, eq=False)
 class TwinScene:
     """A compiled scene ready to simulate.
@@ -69,20 +65,19 @@ def build_scene(scene: str | Path | None, joint_names: Sequence[str],
         BusError: the file does not compile, or it lacks a joint, an actuator, a free root
             joint or the torso (the message names the file and what is missing).
     """
+    import copy
+
     import mujoco
 
+    from fpca_robot.robot.scene import STAND_BODY, compiled
     from sim.errors import SimError
     from sim.model import SCENE_XML, joint_addresses, pelvis_height_on_floor, root_joint
 
     names = list(joint_names)
     path = Path(scene) if scene is not None else SCENE_XML
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
-        if harness:
-            spec.worldbody.add_body(name=STAND_BODY, mocap=True)
-            spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
-                              name1=torso, name2=STAND_BODY, name=f"{STAND_BODY}_weld")
-        model = spec.compile()
+        # The twin changes its model (the stand's weld), so it works on a copy.
+        model = copy.deepcopy(compiled(path, "stand" if harness else "model", torso=torso))
         addr = joint_addresses(model, names)
         z0 = pelvis_height_on_floor(model, dict(zip(names, initial_q.tolist(), strict=True)))
     except (SimError, ValueError) as exc:

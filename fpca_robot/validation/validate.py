@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fpca_robot.errors import ConfigError, TrajectoryFileError
 from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.scene import prepare
 from fpca_robot.robot.trajectory import Trajectory
 
-__all__ = ["Prepared", "Thresholds", "format_report", "prepare", "validate_trajectory"]
+__all__ = ["Thresholds", "format_report", "validate_trajectory"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
@@ -62,79 +62,6 @@ class Thresholds:
     tilt_warn_deg: float = 20.0
     fall_tilt_deg: float = 45.0
     fall_height_fraction: float = 0.5
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A trajectory in the config's joint order, on the config's model.
-
-    Attributes:
-        model: the compiled scene (``mujoco.MjModel``).
-        joint_names: config joint order, shape (J,).
-        t: sample times [s], shape (T,).
-        q: joint angles [rad] in config order, shape (T, J).
-        qpos: model coordinates with the root path, shape (T, nq).
-        root_pos: root path [m], shape (T, 3).
-        root_quat: root orientation wxyz, shape (T, 4).
-        root_source: ``"trajectory"`` or ``"floor-fit"``.
-        fps: the trajectory's sample rate [1/s].
-    """
-
-    model: Any
-    joint_names: tuple[str, ...]
-    t: FloatArray
-    q: FloatArray
-    qpos: FloatArray
-    root_pos: FloatArray
-    root_quat: FloatArray
-    root_source: str
-    fps: float
-
-
-def _reorder(config: RobotConfig, traj: Trajectory, where: str) -> FloatArray:
-    names = list(traj.joint_names)
-    missing = [n for n in config.joint_names if n not in names]
-    extra = [n for n in names if n not in config.joint_names]
-    if missing or extra:
-        raise TrajectoryFileError(f"{where}: field 'joint_names' does not match robot "
-                                  f"{config.name}: missing {missing}, unknown {extra}")
-    cols = [names.index(n) for n in config.joint_names]
-    return np.asarray(traj.q[:, cols], dtype=np.float64)
-
-
-def prepare(config: RobotConfig, traj: Trajectory, *,
-            where: str = "<trajectory>") -> Prepared:
-    """Load the config's scene and lay the trajectory out on it.
-
-    Raises:
-        ConfigError: the config names no scene (a model with a floor).
-        TrajectoryFileError: the trajectory's joints are not the robot's.
-        sim.errors.ModelMismatchError: the scene's joints or ranges differ from the config.
-    """
-    from sim import kinematics
-    from sim import model as sim_model
-
-    if config.scene_path is None:
-        raise ConfigError(f"robot {config.name}: validation needs a scene (robot on a floor);"
-                          " set 'scene' in the [robot] table")
-    model = sim_model.load_scene(config.scene_path)
-    lower, upper = config.position_limits()
-    sim_model.check_model_against_limits(model, config.joint_names, lower, upper,
-                                         label=str(config.scene_path))
-    q = _reorder(config, traj, where)
-    names = config.joint_names
-    if traj.root_pos is not None:
-        root_pos = np.asarray(traj.root_pos, dtype=np.float64)
-        root_quat = (np.tile([1.0, 0.0, 0.0, 0.0], (traj.n_frames, 1))
-                     if traj.root_quat is None else np.asarray(traj.root_quat))
-        source = "trajectory"
-    else:
-        root_pos, root_quat = kinematics.floor_fit_root(model, q, names,
-                                                        root_quat=traj.root_quat)
-        source = "floor-fit"
-    qpos = kinematics.trajectory_qpos(model, q, names, root_pos, root_quat)
-    return Prepared(model, names, np.asarray(traj.t, dtype=np.float64), q, qpos, root_pos,
-                    root_quat, source, float(traj.fps))
 
 
 def _acceleration_limits(config: RobotConfig, model: Any) -> FloatArray:

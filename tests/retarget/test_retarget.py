@@ -26,6 +26,7 @@ from fpca_robot.retarget.mapping import map_angles
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory, load_trajectory
+from sim.errors import ModelMismatchError
 
 TOL = 1e-9
 
@@ -362,7 +363,8 @@ def test_mjcf_whose_joints_do_not_match(tmp_path: Path, robot: RobotConfig) -> N
     mjcf.write_text(text)
     bad = RobotConfig(robot.name, robot.joints, robot.bus, mjcf, None, robot.standing_pose,
                       dict(robot.joint_maps))
-    with pytest.raises(RetargetError, match=r"missing \['l_knee'\], extra \['l_knee_x'\]"):
+    with pytest.raises(ModelMismatchError, match="joints missing from the model: l_knee; "
+                       "extra joints in the model: l_knee_x"):
         load_fixed_base(bad)
 
 

@@ -12,9 +12,10 @@ import validation_cases as cases
 
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.scene import prepare
 from fpca_robot.robot.trajectory import Trajectory
 from fpca_robot.validation.stance import foot_stance
-from fpca_robot.validation.validate import prepare, validate_trajectory
+from fpca_robot.validation.validate import validate_trajectory
 from sim import checks, kinematics, playback, support, torques
 from sim import model as sm
 from sim.errors import SimError
