@@ -220,9 +220,18 @@ class DynamixelBus:
     def _hardware_message(self, servo_id: int) -> str:
         status, result, _ = self._call(self.packet.read1ByteTxRx, self.port, servo_id,
                                        ADDR["hardware_error"])
-        detail = describe_hardware_error(status) if result == sdk.COMM_SUCCESS else "unreadable"
-        return (f"{self._where(servo_id)} reports hardware error {detail}; its torque is off "
-                "until it is rebooted")
+        if result != sdk.COMM_SUCCESS:
+            return (f"{self._where(servo_id)} reports a hardware error (Hardware Error "
+                    "Status unreadable); reboot it to clear a shutdown")
+        shutdown, result, _ = self._call(self.packet.read1ByteTxRx, self.port, servo_id,
+                                         ADDR["shutdown"])
+        if result == sdk.COMM_SUCCESS and not status & shutdown:
+            after = ("; not a Shutdown bit, so the servo keeps its torque (it stays "
+                     "reported until a reboot)")
+        else:
+            after = "; its torque is off until it is rebooted"
+        return (f"{self._where(servo_id)} reports hardware error "
+                f"{describe_hardware_error(status)}{after}")
 
     def _retry(self, servo_id: int, what: str, fn: Callable[[], tuple[_T, int, int]]) -> _T:
         for attempt in range(self.retries + 1):
@@ -239,6 +248,16 @@ class DynamixelBus:
               4: self.packet.read4ByteTxRx}[size]
         return int(self._retry(servo_id, f"read of address {address}",
                                lambda: self._call(fn, self.port, servo_id, address)))
+
+    def read_block(self, servo_id: int, address: int, length: int) -> bytes:
+        """Read ``length`` bytes from ``address`` in one Read, with retries."""
+        data = self._retry(servo_id, f"read of {length} bytes at address {address}",
+                           lambda: self._call(self.packet.readTxRx, self.port, servo_id,
+                                              address, length))
+        if len(data) != length:
+            raise BusTimeoutError(f"{self._where(servo_id)} answered {len(data)} of {length} "
+                                  f"bytes at address {address}")
+        return bytes(data)
 
     def write(self, servo_id: int, address: int, size: int, value: int) -> None:
         """Write a register of ``size`` (1, 2 or 4) bytes and check the reply, with retries."""

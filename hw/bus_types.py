@@ -17,7 +17,7 @@ import numpy as np
 from dynamixel_sdk import PortHandler
 from numpy.typing import NDArray
 
-from hw.control_table import BAUD_RATES, MODELS
+from hw.control_table import BAUD_RATES, ERROR_BITS, MODELS
 
 __all__ = [
     "ADDR",
@@ -38,6 +38,7 @@ ADDR = {key: _TABLE[name].address for key, name in (
     ("return_delay", "return_delay_time"), ("operating_mode", "operating_mode"),
     ("max_position", "max_position_limit"), ("min_position", "min_position_limit"),
     ("torque_enable", "torque_enable"), ("hardware_error", "hardware_error_status"),
+    ("shutdown", "shutdown"),
     ("bus_watchdog", "bus_watchdog"), ("goal_position", "goal_position"),
     ("present_position", "present_position"))}
 MODEL_NUMBERS = {name: spec.model_number for name, spec in MODELS.items()}
@@ -45,8 +46,6 @@ _MODEL_NAMES = {v: k for k, v in MODEL_NUMBERS.items()}
 # Baud rates of the X series (register 8) that the SDK's port can also set.
 SUPPORTED_BAUDS = tuple(sorted(b for b in BAUD_RATES.values()
                                if PortHandler.getCFlagBaud(None, b) > 0))
-_HW_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder", 4: "electrical shock",
-            5: "overload"}
 ALERT = 0x80
 
 
@@ -96,7 +95,7 @@ class PositionRead:
 
 def describe_hardware_error(status: int) -> str:
     """Hardware Error Status (address 70) as words, e.g. ``"0x20 (overload)"``."""
-    names = [name for bit, name in _HW_BITS.items() if status & (1 << bit)]
+    names = [name for bit, name in ERROR_BITS.items() if status & bit]
     return f"0x{status:02x} ({', '.join(names) or 'no bit set'})"
 
 

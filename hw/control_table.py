@@ -11,8 +11,26 @@ limits, Goal Velocity within the Velocity Limit...) carry their static range her
 emulator applies the dynamic limits. Item names are snake_case (``goal_position``).
 
 Each model is a :class:`ModelSpec`: model number, ticks per revolution, stall torque,
-no-load speed, supported baud rates and its table. Look-ups: :func:`model_spec` (by name or
-number), :func:`item` (by name), :func:`items_in_range` (by address).
+no-load speed, supported baud rates, the units of its registers, a thermal model and its
+table. Look-ups: :func:`model_spec` (by name or number), :func:`item` (by name),
+:func:`items_in_range` (by address). :data:`X_ADDRESS` gives every X-series item's address
+by name (the layout is the same across the X models), so code that touches memory names
+the item instead of a number. :data:`BAUD_RATES` is the one list of line rates in :mod:`hw`.
+
+Per-model figures, at 12 V, from each model's e-manual specification table
+(``docs/en/dxl/x/<model>.md``): XM430-W350 4.1 N m, 2.3 A, 46 rpm; XM430-W210 3.0 N m,
+2.3 A, 77 rpm; XM540-W270 10.6 N m, 4.4 A, 30 rpm (28 rpm at 11.1 V, 37 rpm at 14.8 V);
+XL430-W250 1.5 N m, 1.4 A, 61 rpm (57 rpm is its figure at 11.1 V). The factory Velocity
+Limit of each model is its no-load speed in 0.229 rpm units (200, 330, 128, 265), which
+checks these figures. Register units from the X-series control table:
+Present Current 2.69 mA (the XL430 reports a load instead), velocity 0.229 rpm, Profile
+Acceleration 214.577 rev/min^2, PWM 885 = 100 %.
+
+The thermal figures (:attr:`ModelSpec.thermal_resistance_c_w`,
+:attr:`ModelSpec.thermal_time_constant_s`) are not in the manual: they are defined here so
+that a servo held at its stall current from its idle temperature (35 C) reaches the factory
+Temperature Limit (80 C; 72 C for the XL430) in one to two minutes (XM430-W350: 78 s), the
+order a stalled X-series servo takes.
 """
 
 from __future__ import annotations
@@ -26,6 +44,8 @@ from hw.errors import BusError
 
 __all__ = [
     "BAUD_RATES",
+    "ERROR_BITS",
+    "X_ADDRESS",
     "MODELS",
     "ControlItem",
     "ModelSpec",
@@ -66,6 +86,11 @@ class ControlItem:
 BAUD_RATES: MappingProxyType[int, int] = MappingProxyType({
     0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000,
     7: 4_500_000})
+
+#: Hardware Error Status (70) / Shutdown (63) bit -> its name in the e-manual.
+ERROR_BITS: MappingProxyType[int, str] = MappingProxyType({
+    0x01: "input voltage", 0x04: "overheating", 0x08: "motor encoder",
+    0x10: "electrical shock", 0x20: "overload"})
 
 _Row = tuple[str, int, int, str, int, int, int, bool]
 
@@ -166,6 +191,15 @@ class ModelSpec:
         operating_modes: accepted values of Operating Mode (address 11).
         baud_rates: accepted Baud Rate values -> bits per second.
         table: items by name.
+        current_unit_a: one unit of Present Current / Goal Current / Current Limit [A].
+        velocity_unit_rpm: one unit of Present Velocity / Velocity Limit [rev/min].
+        acceleration_unit_rpm2: one unit of Profile Acceleration [rev/min^2].
+        pwm_max: Goal / Present PWM at 100 % duty.
+        supply_voltage_v: nominal supply voltage of the figures above [V].
+        idle_temperature_c: temperature of a servo at rest [C] (the emulator's ambient).
+        thermal_resistance_c_w: temperature rise per watt of winding loss, at steady
+            state [C/W] (defined here, see the module docstring).
+        thermal_time_constant_s: time constant of the temperature rise [s] (defined here).
         size: bytes of control-table memory (one past the last address).
     """
 
@@ -178,6 +212,14 @@ class ModelSpec:
     operating_modes: frozenset[int]
     baud_rates: MappingProxyType[int, int]
     table: MappingProxyType[str, ControlItem]
+    current_unit_a: float = 2.69e-3
+    velocity_unit_rpm: float = 0.229
+    acceleration_unit_rpm2: float = 214.577
+    pwm_max: int = 885
+    supply_voltage_v: float = 12.0
+    idle_temperature_c: float = 35.0
+    thermal_resistance_c_w: float = 3.0
+    thermal_time_constant_s: float = 100.0
 
     @property
     def size(self) -> int:
@@ -187,7 +229,17 @@ class ModelSpec:
     @property
     def velocity_unit_rad_s(self) -> float:
         """One unit of Velocity Limit / Present Velocity (0.229 rpm) [rad/s]."""
-        return 0.229 * 2.0 * math.pi / 60.0
+        return self.velocity_unit_rpm * 2.0 * math.pi / 60.0
+
+    @property
+    def winding_resistance_ohm(self) -> float:
+        """Motor winding resistance [ohm]: supply voltage over stall current."""
+        return self.supply_voltage_v / self.stall_current_a
+
+    @property
+    def torque_constant_nm_a(self) -> float:
+        """Output torque per ampere [N m/A]: stall torque over stall current."""
+        return self.stall_torque_nm / self.stall_current_a
 
 
 def _rpm(rpm: float) -> float:
@@ -213,7 +265,7 @@ MODELS: MappingProxyType[str, ModelSpec] = MappingProxyType({
                 "goal_current": {"min": -2047, "max": 2047},
                 "velocity_limit": {"default": 128}})),
     "XL430-W250": ModelSpec(
-        "XL430-W250", 1060, 4096, 1.5, _rpm(57.0), 1.4, _XL_MODES, BAUD_RATES,
+        "XL430-W250", 1060, 4096, 1.5, _rpm(61.0), 1.4, _XL_MODES, BAUD_RATES,
         _build(_X_SERIES + _INDIRECT_1_28,
                {"model_number": {"default": 1060}, "temperature_limit": {"default": 72},
                 "max_voltage_limit": {"default": 140, "min": 60, "max": 140},
@@ -224,6 +276,10 @@ MODELS: MappingProxyType[str, ModelSpec] = MappingProxyType({
 })
 
 _BY_NUMBER = {spec.model_number: spec for spec in MODELS.values()}
+
+#: Address of every X-series item by name (the same in every model of :data:`MODELS`).
+X_ADDRESS: MappingProxyType[str, int] = MappingProxyType(
+    {name: it.address for name, it in _XM430.items()})
 
 
 def model_spec(model: str | int) -> ModelSpec:

@@ -1,14 +1,15 @@
 """A virtual Dynamixel bus: any number of emulated servos answering byte for byte.
 
-``VirtualBus(servos=None, *, baud=2_000_000, wire_model=False, clock=None, seed=0)``:
+``VirtualBus(servos=None, *, baud=2_000_000, wire_model=True, clock=None, seed=0)``:
 
 - ``servos``: ``{id: ServoEmulator}``; each servo's ID and Baud Rate registers are set to
   match its key and the bus.
 - ``baud``: the line rate [bit/s]; a servo whose Baud Rate register names another rate
   ignores the bus, as a real one would.
-- ``wire_model``: when on, bytes take 10 bits each at ``baud`` on the wire, each reply
-  starts after the replying servo's Return Delay Time, and replies queue behind each
-  other; when off, replies are there as soon as the request is written.
+- ``wire_model``: when on (the default, as on a real bus), bytes take 10 bits each at
+  ``baud`` on the wire, each reply starts after the replying servo's Return Delay Time
+  (factory 250 = 500 us), and replies queue behind each other; when off (for speed, where
+  timing does not matter), replies are there as soon as the request is written.
 - ``clock``: a callable returning seconds (``time.monotonic`` for real time). ``None``
   uses the bus's own emulated clock, which moves only with :meth:`VirtualBus.advance`,
   with writes (by their wire time) and with ports waiting for bytes; tests are then
@@ -33,8 +34,21 @@ Write, Reg Write / Action, Reboot, Factory Reset, Clear, Sync Read (one reply pe
 servo, in order), Fast Sync Read (one reply from 0xFE; it stops at the first listed servo
 that does not answer, such as one whose firmware lacks it), Bulk Read / Fast Bulk Read,
 Sync / Bulk Write (no reply), Status Return Level, CRC errors (the addressed servo answers
-with the CRC error code). Collisions are not modelled: if an ID write puts two servos on
-one ID, the first attached answers.
+with the CRC error code). A broadcast Factory Reset with option 0xFF is ignored by servos
+with firmware 42 or later ("In case of when Packet ID is a Broadcast ID 0xFE and Option is
+Reset All 0xFF, Factory Reset Instruction(0x06) will NOT be activated", protocol2.md).
+
+Addressing: a servo also executes Write, Reg Write and Action sent to its Secondary ID (12,
+0-252), without a reply and without touching EEPROM ("The EEPROM area of the Control Table
+cannot be modified with Secondary ID(12)", "the Status Packet will not be returned"); a
+servo's own ID takes priority. Two servos on one ID both execute what is sent to it and
+their replies collide: the bytes on the line are the wired AND of both, as on a shared
+half-duplex line, so the host sees a garbled packet (:meth:`VirtualBus.collide`). A servo
+whose Protocol Type (13) is 1 ignores Protocol 2.0 and speaks Protocol 1.0
+(:mod:`hw.protocol1`).
+
+Every request dropped because it is malformed (bad CRC, an unstuffed ``FF FF FD`` inside
+it, a bad length) is logged on the ``hw.emulator`` logger, naming what and why.
 
 Faults (:class:`BusFaults`, at ``bus.faults``): lost replies and corrupted replies (one bit
 flipped) with given probabilities, servos that are missing, extra latency on every reply,
@@ -47,12 +61,14 @@ packet carried to a servo.
 
 from __future__ import annotations
 
+import logging
 import random
 import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from hw.control_table import BAUD_RATES
+from hw.emulator_routing import Device, collide, dispatch_protocol1, secondary_execute
 from hw.errors import BusError, PortError
 from hw.protocol import (
     BROADCAST_ID,
@@ -63,6 +79,7 @@ from hw.protocol import (
     PacketParser,
     encode_status,
 )
+from hw.protocol1 import BROADCAST_ID1, Packet1, Protocol1Parser
 from hw.protocol_forms import (
     encode_fast_reply,
     parse_bulk_read_params,
@@ -75,6 +92,10 @@ from hw.wire import BusFaults, ReplyQueue
 
 __all__ = ["BusFaults", "ServoEmulator", "VirtualBus"]
 
+_log = logging.getLogger("hw.emulator")
+_FACTORY_RESET_GUARD_FIRMWARE = 42  # broadcast Reset All is ignored from this firmware on
+_NO_OTHERS: list[tuple[Device, tuple[int, bytes]]] = []  # shared, never appended to
+
 _READS = (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ, Instruction.BULK_READ,
           Instruction.FAST_BULK_READ)
 
@@ -83,7 +104,7 @@ class VirtualBus:
     """Emulated servos on one half-duplex line (see the module docstring)."""
 
     def __init__(self, servos: Mapping[int, ServoEmulator] | None = None, *,
-                 baud: int = 2_000_000, wire_model: bool = False,
+                 baud: int = 2_000_000, wire_model: bool = True,
                  clock: Callable[[], float] | None = None, seed: int = 0):
         self._clock = clock
         self._t = 0.0
@@ -94,12 +115,18 @@ class VirtualBus:
         self.wire_model = wire_model
         self.faults = BusFaults()
         self.rng = random.Random(seed)
-        self._servos: dict[int, ServoEmulator] = {}
-        self._all: list[ServoEmulator] = []  # in attach order, so none is lost to an ID clash
+        self._servos: dict[int, Device] = {}  # Protocol 2.0 devices by ID (the first of a clash)
+        self._all: list[Device] = []  # in attach order, so none is lost to an ID clash
+        self._dupes: dict[int, list[Device]] = {}  # IDs that several devices answer to
+        self._secondary: dict[int, list[Device]] = {}
+        self._protocol1: dict[int, list[Device]] = {}
+        self._layout: list[tuple[int, int, int]] = []
+        self._layout_dirty = True
+        self._parser1 = Protocol1Parser()
         self._rx = ReplyQueue()
         self._line_free = 0.0
         self.stats = {"requests": 0, "replies": 0, "bad_packets": 0, "dropped": 0,
-                      "corrupted": 0}
+                      "corrupted": 0, "collisions": 0}
         self._parser = PacketParser(on_error=self._on_bad_packet)
         self._pending: list[tuple[float, bytes]] = []
         for servo_id, servo in (servos or {}).items():
@@ -170,16 +197,18 @@ class VirtualBus:
                            f"use one of {sorted(BAUD_RATES.values())}")
         return self._baud_code
 
-    def _attach(self, servo_id: int, servo: ServoEmulator) -> None:
-        if servo_id in self._servos:
+    def _attach(self, servo_id: int, servo: Device) -> None:
+        if any(d.id == servo_id for d in self._all):
             raise BusError(f"servo ID {servo_id} is already on the bus")
         servo.set("id", servo_id)
         servo.set("baud_rate", self._code_for_servos())
         servo.clock = self.now
         servo.lock = self.lock
+        servo.layout_changed = self._mark_layout
         servo.advance(self.now())
-        self._servos[servo_id] = servo
         self._all.append(servo)
+        self._mark_layout()
+        self._rekey()
 
     def add_servo(self, servo_id: int, model: str | int = "XM430-W350",
                   **initial_registers: int) -> ServoEmulator:
@@ -193,60 +222,107 @@ class VirtualBus:
         self._attach(servo_id, servo)
         for name, value in initial_registers.items():
             servo.set(name, value)
+        self._rekey()
         return servo
 
-    def remove_servo(self, servo_id: int) -> ServoEmulator:
-        """Take a servo off the bus (it keeps its state)."""
-        servo = self._servos.pop(servo_id)
-        self._all.remove(servo)
+    def add_device(self, device: Device) -> Device:
+        """Attach another Protocol 2.0 device (e.g. :class:`~hw.opencr.OpenCrEmulator`)."""
+        self._attach(device.id, device)
+        return device
+
+    def remove_servo(self, servo_id: int) -> Device:
+        """Take a servo (or device) off the bus (it keeps its state)."""
+        device = self.device(servo_id)
+        self._all.remove(device)
+        device.layout_changed = None
+        self._mark_layout()
         self._rekey()
-        servo.clock = None
-        return servo
+        device.clock = None
+        return device
 
     @property
     def servos(self) -> dict[int, ServoEmulator]:
-        """Servos by current ID (a copy)."""
-        return dict(self._servos)
+        """Servos (not other devices) by current ID, the first attached of a clash."""
+        out: dict[int, ServoEmulator] = {}
+        for d in self._all:
+            if isinstance(d, ServoEmulator):
+                out.setdefault(d.id, d)
+        return out
+
+    def device(self, servo_id: int) -> Device:
+        """The device with ID ``servo_id`` (the first attached, if several share it).
+
+        Raises:
+            BusError: no such device.
+        """
+        for d in self._all:
+            if d.id == servo_id:
+                return d
+        raise BusError(f"no emulated servo with ID {servo_id}; "
+                       f"IDs: {sorted(d.id for d in self._all)}")
 
     def servo(self, servo_id: int) -> ServoEmulator:
         """The servo with ID ``servo_id``.
 
         Raises:
-            BusError: no such servo.
+            BusError: no such servo (or the device there is not a servo).
         """
-        try:
-            return self._servos[servo_id]
-        except KeyError:
-            raise BusError(f"no emulated servo with ID {servo_id}; "
-                           f"IDs: {sorted(self._servos)}") from None
+        device = self.device(servo_id)
+        if not isinstance(device, ServoEmulator):
+            raise BusError(f"ID {servo_id} is a {type(device).__name__}, not a servo")
+        return device
 
     def goal_history(self, servo_id: int) -> list[tuple[float, int]]:
         """``[(time_s, ticks)]`` of every Goal Position value sent to ``servo_id``."""
         return list(self.servo(servo_id).goal_history)
 
-    def _hears(self, servo: ServoEmulator) -> bool:
-        return servo.mem[8] == self._baud_code and servo.id not in self.faults.missing_ids
+    def _hears(self, servo: Device) -> bool:
+        return servo.baud_code == self._baud_code and servo.id not in self.faults.missing_ids
 
-    def _listening(self, servo_id: int) -> ServoEmulator | None:
+    def _listening(self, servo_id: int) -> Device | None:
         servo = self._servos.get(servo_id)
-        if servo is None or servo.mem[8] != self._baud_code or \
+        if servo is None or servo.baud_code != self._baud_code or \
                 servo_id in self.faults.missing_ids:
             return None
         return servo
 
+    def _all_listening(self, servo_id: int) -> list[Device]:
+        """Every Protocol 2.0 device that hears a packet to ``servo_id`` (several: a clash)."""
+        group = self._dupes.get(servo_id)
+        if group is None:
+            servo = self._listening(servo_id)
+            return [] if servo is None else [servo]
+        return [s for s in group if self._hears(s)]
+
+    def _mark_layout(self) -> None:
+        """A device's ID, Secondary ID or Protocol Type may have changed."""
+        self._layout_dirty = True
+
     def _rekey(self) -> None:
-        servos = self._servos
-        if len(servos) == len(self._all):
-            for k, servo in servos.items():
-                if servo.mem[7] != k:
-                    break
+        """Rebuild the routing tables when an ID, Secondary ID or Protocol Type changed."""
+        if not self._layout_dirty:
+            return
+        self._layout_dirty = False
+        layout = [(d.id, d.secondary_id, d.protocol) for d in self._all]
+        if layout == self._layout:
+            return
+        self._layout = layout
+        by_id: dict[int, Device] = {}
+        dupes: dict[int, list[Device]] = {}
+        secondary: dict[int, list[Device]] = {}
+        protocol1: dict[int, list[Device]] = {}
+        for device, (i, sec, proto) in zip(self._all, layout, strict=True):
+            if proto == 1:
+                protocol1.setdefault(i, []).append(device)
+                continue
+            if i in by_id:
+                dupes.setdefault(i, [by_id[i]]).append(device)
             else:
-                return
-        if any(k != s.id for k, s in self._servos.items()) or len(self._servos) != len(self._all):
-            by_id: dict[int, ServoEmulator] = {}
-            for servo in self._all:  # two servos on one ID: the first attached answers
-                by_id.setdefault(servo.id, servo)
-            self._servos = by_id
+                by_id[i] = device
+            if sec <= 252 and sec != i:
+                secondary.setdefault(sec, []).append(device)
+        self._servos, self._dupes = by_id, dupes
+        self._secondary, self._protocol1 = secondary, protocol1
 
     # -- host side -----------------------------------------------------------------------------
 
@@ -276,6 +352,11 @@ class VirtualBus:
             self.stats["requests"] += 1
             self._dispatch(packet, t_end)
             self._rekey()
+        if self._protocol1:
+            for packet1 in self._parser1.feed(bytes(data)):
+                self.stats["requests"] += 1
+                self._dispatch1(packet1, t_end)
+                self._rekey()
         self._flush_pending(t_end)
         return len(data)
 
@@ -335,17 +416,33 @@ class VirtualBus:
 
     # -- servo side ----------------------------------------------------------------------------
 
-    def _queue(self, servo: ServoEmulator, reply: bytes) -> None:
+    def _queue(self, servo: Device, reply: bytes) -> None:
         if self.faults.drop_probability and self.rng.random() < self.faults.drop_probability:
             self.stats["dropped"] += 1
             return
         self._pending.append((servo.return_delay_s, reply))
 
-    def _status(self, servo: ServoEmulator, error: int, params: bytes = b"") -> bytes:
+    def queue_replies(self, replies: list[tuple[Device, bytes]]) -> None:
+        """Put replies sent at once on the line: one as it is, several colliding."""
+        if len(replies) == 1:
+            self._queue(*replies[0])
+        elif replies:
+            self.stats["collisions"] += 1
+            delay, garbled = collide([(s.return_delay_s, r) for s, r in replies],
+                                     self.byte_time())
+            _log.info("replies of %d servos on ID %d collided", len(replies), replies[0][0].id)
+            self._pending.append((delay, garbled))
+
+    def collide(self, replies: list[tuple[float, bytes]]) -> tuple[float, bytes]:
+        """What the host receives when ``[(delay_s, reply)]`` are sent at once."""
+        return collide(replies, self.byte_time())
+
+    def _status(self, servo: Device, error: int, params: bytes = b"") -> bytes:
         return encode_status(servo.id, servo.error_byte(error), params)
 
     def _on_bad_packet(self, exc: PacketError) -> None:
         self.stats["bad_packets"] += 1
+        _log.warning("dropped a request on the bus: %s", exc)
         packet_id = getattr(exc, "packet_id", None)
         instruction = getattr(exc, "instruction", None)
         if packet_id is None or instruction is None or packet_id == BROADCAST_ID:
@@ -360,35 +457,51 @@ class VirtualBus:
             return
         inst = packet.instruction
         if packet.id != BROADCAST_ID:
-            servo = self._listening(packet.id)
-            if servo is None:
-                return
-            servo.touch(now)
-            reply_id = servo.id
-            error: int
-            params: bytes
-            if inst in _READS:
-                error, params = ErrorCode.INSTRUCTION, b""
-            else:
-                error, params = servo.execute(inst, packet.params, now)
-            if servo.replies_to(inst):
-                # the reply leaves under the ID the packet addressed (before an ID change)
-                self._queue(servo, encode_status(reply_id, servo.error_byte(error), params))
-            servo.after_reply(inst, packet.params, now)
+            targets = self._all_listening(packet.id)
+            replies: list[tuple[Device, bytes]] = []
+            for servo in targets:
+                servo.touch(now)
+                reply_id = servo.id
+                error: int
+                params: bytes
+                if inst in _READS:
+                    error, params = ErrorCode.INSTRUCTION, b""
+                else:
+                    error, params = servo.execute(inst, packet.params, now)
+                if servo.replies_to(inst):
+                    # the reply leaves under the ID the packet addressed (before an ID change)
+                    replies.append((servo, encode_status(reply_id, servo.error_byte(error),
+                                                         params)))
+            self.queue_replies(replies)
+            for servo in targets:
+                servo.after_reply(inst, packet.params, now)
+            if self._secondary:
+                for servo in self._secondary.get(packet.id, ()):
+                    if servo not in targets and self._hears(servo):
+                        secondary_execute(servo, inst, packet.params, now)
             return
         try:
             self._broadcast(inst, packet.params, now)
         except PacketError:
             return
 
+    def _dispatch1(self, packet: Packet1, now: float) -> None:
+        if packet.id == BROADCAST_ID1:
+            targets = [d for group in self._protocol1.values() for d in group]
+        else:
+            targets = list(self._protocol1.get(packet.id, ()))
+        dispatch_protocol1([d for d in targets if self._hears(d)], packet, now,
+                           self.queue_replies)
+
     def _broadcast(self, inst: int, params: bytes, now: float) -> None:
         if inst == Instruction.PING:
             for servo_id in sorted(self._servos):
-                servo = self._listening(servo_id)
-                if servo is not None:
+                replies = []
+                for servo in self._all_listening(servo_id):
                     servo.touch(now)
                     error, data = servo.execute(inst, params, now)
-                    self._queue(servo, self._status(servo, error, data))
+                    replies.append((servo, self._status(servo, error, data)))
+                self.queue_replies(replies)
         elif inst in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ):
             address, length, ids = parse_sync_read_params(params)
             self._reads(inst == Instruction.FAST_SYNC_READ,
@@ -403,31 +516,42 @@ class VirtualBus:
             if length == 0 or (len(params) - 4) % step:
                 parse_sync_write_params(params)
             servos, code, missing = self._servos, self._baud_code, self.faults.missing_ids
+            dupes = self._dupes
             for i in range(4, len(params), step):
-                servo = servos.get(params[i])
-                if servo is not None and servo.mem[8] == code and params[i] not in missing:
-                    servo.receive_write(address, params[i + 1:i + step], now)
+                if dupes and params[i] in dupes:
+                    for twin in self._all_listening(params[i]):
+                        twin.receive_write(address, params[i + 1:i + step], now)
+                    continue
+                target = servos.get(params[i])
+                if target is not None and target.baud_code == code and params[i] not in missing:
+                    target.receive_write(address, params[i + 1:i + step], now)
         elif inst == Instruction.BULK_WRITE:
             for servo_id, address, data in parse_bulk_write_params(params):
-                servo = self._listening(servo_id)
-                if servo is not None:
+                for servo in self._all_listening(servo_id):
                     servo.touch(now)
                     servo.write(address, data, now)
         else:
+            reset_all = inst == Instruction.FACTORY_RESET and params == b"\xff"
             for servo in list(self._all):
-                if self._hears(servo):
+                if self._hears(servo) and servo.protocol == 2:
+                    if reset_all and servo.firmware >= _FACTORY_RESET_GUARD_FIRMWARE:
+                        _log.info("servo ID %d (firmware %d) ignores a broadcast Factory "
+                                  "Reset of everything (option 0xFF)", servo.id, servo.firmware)
+                        continue
                     servo.touch(now)
                     servo.execute(inst, params, now)
                     servo.after_reply(inst, params, now)
 
     def _reads(self, fast: bool, entries: list[tuple[int, int, int]], now: float) -> None:
         blocks: list[tuple[int, int, bytes]] = []
-        first: ServoEmulator | None = None
+        clashing: list[tuple[int, int, bytes]] = []
+        first: Device | None = None
         faults = self.faults
         servos, code, missing = self._servos, self._baud_code, faults.missing_ids
+        dupes = self._dupes
         for servo_id, address, length in entries:
             servo = servos.get(servo_id)
-            if servo is None or servo.mem[8] != code or servo_id in missing:
+            if servo is None or servo.baud_code != code or servo_id in missing:
                 if fast:
                     break
                 continue
@@ -437,17 +561,34 @@ class VirtualBus:
                     break
                 continue
             error, data = answer
+            others: list[tuple[Device, tuple[int, bytes]]] = _NO_OTHERS
+            if dupes and servo_id in dupes:
+                others = []
+                for other in self._all_listening(servo_id)[1:]:
+                    got = other.receive_read(address, length, now, fast)
+                    if got is not None:
+                        others.append((other, got))
             if fast:
                 if faults.drop_probability and self.rng.random() < faults.drop_probability:
                     self.stats["dropped"] += 1
                     break
                 if first is None:
                     first = servo
-                blocks.append((error, servo.mem[7], data if not error & 0x7F else bytes(length)))
+                block = (error, servo.id, data if not error & 0x7F else bytes(length))
+                blocks.append(block)
+                if dupes:
+                    clashing.append((others[0][1][0], servo.id, others[0][1][1]) if others
+                                    else block)
+            elif not others:
+                self._queue(servo, encode_status(servo.id, error, data))
             else:
-                self._queue(servo, encode_status(servo.mem[7], error, data))
+                self.queue_replies([(servo, encode_status(servo.id, error, data))] + [
+                    (o, encode_status(o.id, e, d)) for o, (e, d) in others])
         if fast and blocks and first is not None:
-            self._pending.append((first.return_delay_s, encode_fast_reply(blocks)))
+            reply = encode_fast_reply(blocks)
+            if dupes and clashing != blocks:
+                reply = collide([(0.0, reply), (0.0, encode_fast_reply(clashing))], 0.0)[1]
+            self._pending.append((first.return_delay_s, reply))
 
     def __repr__(self) -> str:
         extra: dict[str, Any] = {"baud": self.baud, "wire_model": self.wire_model}

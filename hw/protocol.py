@@ -19,8 +19,8 @@ packet CRC.
 Main entry points: :func:`crc16`, :func:`stuff` / :func:`unstuff`,
 :func:`encode_instruction`, :func:`encode_status`, :func:`decode_packet`, and
 :class:`PacketParser` (a streaming parser). The parameter forms of Read, Write, Sync, Bulk
-and the Fast Read replies are in :mod:`hw.protocol_forms` (and reachable as attributes of
-this module too, e.g. ``hw.protocol.sync_write_params``).
+and the Fast Read replies are in :mod:`hw.protocol_forms`, which builds on this module (this
+module imports nothing from it).
 """
 
 from __future__ import annotations
@@ -381,21 +381,8 @@ class PacketParser:
                 out.append(_body_to_packet(frame[4], frame[7:-2]))
             except PacketError as exc:
                 self.dropped_bytes += total
-                self._report(exc)
+                self._report(PacketError(
+                    f"packet for ID {frame[4]} (instruction {frame[7]:#04x}) dropped: {exc}"
+                    " (a sender must stuff it as FF FF FD FD)" if "unstuffed" in str(exc)
+                    else f"packet for ID {frame[4]} dropped: {exc}"))
 
-
-_FORMS = frozenset({
-    "FastBlock", "bulk_read_params", "bulk_write_params", "encode_fast_reply",
-    "parse_bulk_read_params", "parse_bulk_write_params", "parse_fast_reply",
-    "parse_read_params", "parse_sync_read_params", "parse_sync_write_params",
-    "parse_write_params", "read_params", "sync_read_params", "sync_write_params",
-    "write_params"})
-
-
-def __getattr__(name: str) -> object:
-    """The parameter forms, also reachable here (they live in :mod:`hw.protocol_forms`)."""
-    if name in _FORMS:
-        from hw import protocol_forms
-
-        return getattr(protocol_forms, name)
-    raise AttributeError(f"module 'hw.protocol' has no attribute {name!r}")

@@ -1,30 +1,43 @@
-"""One emulated Dynamixel X-series servo: control-table memory, instructions, motion.
+"""One emulated Dynamixel X-series servo: control-table memory, instructions, motion, health.
 
 :class:`ServoEmulator` ``(servo_id=1, model="XM430-W350", *, registers=None)`` holds the
 control-table memory of one servo, initialised from the model's defaults
-(:mod:`hw.control_table`), and executes the instructions addressed to it the way X-series
-firmware does:
+(:mod:`hw.control_table`, checks in :mod:`hw.servo_memory`), and executes the instructions
+addressed to it the way X-series firmware does (e-manual, ``docs/en/dxl/x/`` and
+``docs/en/dxl/protocol2.md``):
 
-- Write / Reg Write checks, in this order: Data Length (the bytes must cover whole items),
-  Access (read-only or undefined bytes, EEPROM with torque on), Data Range (static ranges,
-  Goal Position within Min/Max Position Limit in position mode, goals within the PWM /
-  Current / Velocity limits, a supported Baud Rate and Operating Mode, any goal while the
-  Bus Watchdog has tripped). A failed write changes nothing.
+- Write / Reg Write are checked (Data Length, Access, Data Range; see
+  :mod:`hw.servo_memory`); a failed write changes nothing.
 - Torque Enable going 0 -> 1 sets Goal Position to Present Position (no jump to an old
-  goal).
-- Hardware errors (:meth:`inject_hardware_error`, :meth:`inject_overload`) set Hardware
-  Error Status (70); a bit also set in Shutdown (63) drops torque and keeps it off until
-  Reboot (a Torque Enable write of 1 is accepted but has no effect); every reply then
-  carries the Alert bit (0x80).
+  goal). With Drive Mode bit 3 ("Torque On by Goal Update") a goal written with torque off
+  switches torque on and is carried out. Startup Configuration(60) bit 0 ("Startup Torque
+  On") switches torque on at boot (Reboot).
+- Homing Offset(20) and Drive Mode bit 0 (reverse) apply ("Present Position = Actual
+  Position + Homing Offset"; reverse inverts position, velocity and current), and Present
+  Position folds back into one turn on a switch to Position Control Mode, on torque-on in
+  it, on Reboot and on Clear (see :mod:`hw.servo_frame`). :attr:`ServoEmulator.actual_position`
+  is the physical shaft.
+- Hardware errors set Hardware Error Status (70): injected (:meth:`inject_hardware_error`,
+  :meth:`inject_overload`), or caused as on the servo: Present Temperature above
+  Temperature Limit (31) (overheating, bit 2; the temperature follows the current, see
+  :mod:`hw.servo_health`, so a long stall heats the servo to its limit; a shaft bound to a
+  simulation heats with the Present Current it publishes), Present Input
+  Voltage (144; :meth:`set_input_voltage`) outside Min/Max Voltage Limit (32-34) (bit 0).
+  "If those errors are detected, Torque Enable(64) is cleared to '0' ... REBOOT is the only
+  method to reset Torque Enable(64) to '1'" for the bits set in Shutdown (63): a Torque
+  Enable write of 1 is then accepted but has no effect; every reply carries the Alert bit
+  (0x80). Errors stay latched until Reboot, which re-checks the conditions.
+- A mechanical stop (:meth:`hold`, :meth:`stall`) blocks the shaft; the servo then presses
+  against it with the current its position loop asks for (see :mod:`hw.servo_motion`).
 - Reboot and Factory Reset (0xFF all, 0x01 all but ID, 0x02 all but ID and baud rate)
   reply first, then take effect; after an ID write the reply leaves under the old ID.
 - Bus Watchdog (98, 1-127 x 20 ms, armed while torque is on): when no packet reaches the
   servo in time, it holds its present position, the register reads 0xFF (-1) and goal writes
   fail with Data Range until 0 is written to it.
-- Motion: see :mod:`hw.servo_motion` (profiled toward the goal, velocity-limited by
-  Profile Velocity, Velocity Limit and the model's no-load speed). Drive Mode reverse and
-  Homing Offset are stored but do not change the readings.
-- Realtime Tick (120) counts milliseconds modulo 32768.
+- Motion: see :mod:`hw.servo_motion`. Realtime Tick (120) counts milliseconds modulo 32768.
+
+Not modelled: RAM Restore (Startup Configuration bit 1), the Backup instruction, overload
+and electrical-shock detection (inject them), encoder errors, the dual-joint mode.
 
 Every Goal Position value a packet carries to the servo (accepted or refused) is recorded
 with its time in :attr:`ServoEmulator.goal_history` ``[(time_s, ticks)]``.
@@ -33,10 +46,10 @@ with its time in :attr:`ServoEmulator.goal_history` ``[(time_s, ticks)]``.
 Fast Sync Read and Fast Bulk Read: the servo hears them but does not answer.
 
 Cost: the servo is lazy. It catches up only when a packet reaches it or a register is
-read; the motion is solved in closed form where the profile allows (see
-:mod:`hw.servo_motion`); and the present-value registers are computed only when read. A
-read of Present Position alone (the streaming read) computes that register only; the
-others follow, from the same state, when anything observes them.
+read; the motion and the temperature are solved in closed form where the profile allows;
+and the present-value registers are computed only when read. A read of Present Position
+alone (the streaming read) computes that register only; the others follow, from the same
+state, when anything observes them.
 
 Time is passed in by the caller (the virtual bus) as seconds on its clock; a servo on a
 :class:`~hw.emulator.VirtualBus` also catches up with the bus clock whenever :meth:`get`
@@ -49,10 +62,20 @@ import struct
 from collections.abc import Callable, Mapping
 from contextlib import AbstractContextManager, nullcontext
 
-from hw.control_table import BAUD_RATES, ControlItem, ModelSpec, items_in_range, model_spec
+from hw.control_table import BAUD_RATES, X_ADDRESS
 from hw.errors import BusError
-from hw.protocol import ErrorCode, Instruction, PacketError
-from hw.protocol_forms import parse_read_params, parse_write_params
+from hw.protocol import ErrorCode
+from hw.servo_frame import fold, frame_of, remap
+from hw.servo_health import (
+    ELECTRICAL_SHOCK,
+    ENCODER_ERROR,
+    OVERHEATING,
+    OVERLOAD,
+    VOLTAGE_ERROR,
+    ThermalModel,
+    limit_errors,
+)
+from hw.servo_instructions import ServoInstructions
 from hw.servo_motion import ShaftModel
 
 __all__ = [
@@ -64,23 +87,38 @@ __all__ = [
     "ServoEmulator",
 ]
 
-VOLTAGE_ERROR = 0x01
-OVERHEATING = 0x04
-ENCODER_ERROR = 0x08
-ELECTRICAL_SHOCK = 0x10
-OVERLOAD = 0x20
-
-_GOALS = ("goal_pwm", "goal_current", "goal_velocity", "goal_position")
-_CLEAR_KEY = bytes((0x01, 0x44, 0x58, 0x4C, 0x22))
+_A = X_ADDRESS
+_ID, _BAUD, _RDT = _A["id"], _A["baud_rate"], _A["return_delay_time"]
+_SECONDARY, _PROTOCOL = _A["secondary_id"], _A["protocol_type"]
+_DRIVE, _MODE, _OFFSET = _A["drive_mode"], _A["operating_mode"], _A["homing_offset"]
+_TEMP_LIMIT, _MIN_VOLT = _A["temperature_limit"], _A["min_voltage_limit"]
+_STARTUP, _SHUTDOWN = _A["startup_configuration"], _A["shutdown"]
+_TORQUE, _SRL, _REGISTERED = _A["torque_enable"], _A["status_return_level"], \
+    _A["registered_instruction"]
+_HW_ERROR, _WATCHDOG = _A["hardware_error_status"], _A["bus_watchdog"]
+_GOAL_PWM, _GOAL_VEL, _GOAL = _A["goal_pwm"], _A["goal_velocity"], _A["goal_position"]
+_TICK, _PRESENT_POS = _A["realtime_tick"], _A["present_position"]
+_VOLTAGE, _TEMPERATURE = _A["present_input_voltage"], _A["present_temperature"]
+_MODEL = _A["model_number"]
+_FIRMWARE = _A["firmware_version"]
+_GOAL_END = _GOAL + 4
+_PRESENT_END = _PRESENT_POS + 4
+_FRAME_BYTES = range(_DRIVE, _OFFSET + 4)  # Drive Mode, Operating Mode .. Homing Offset
+_HEALTH_BYTES = range(_TEMP_LIMIT, _MIN_VOLT + 2)  # Temperature and Voltage Limits
 _I32 = struct.Struct("<i")
-_POSITION_LIMITS = struct.Struct("<ii")  # Max (48) and Min (52) Position Limit
+_I16 = struct.Struct("<h")
+_PRESENT_CURRENT = _A["present_current"]
+_POSITION_LIMITS = struct.Struct("<ii")  # Max and Min Position Limit
+_MAX_POSITION = _A["max_position_limit"]
 _NONE = ErrorCode.NONE
 _PLAIN_PUBLISH = ShaftModel.publish
-_READ_CODES = frozenset((Instruction.READ, Instruction.SYNC_READ, Instruction.BULK_READ,
-                         Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ))
 
 
-class ServoEmulator:
+def _covers(address: int, length: int, span: range) -> bool:
+    return address < span.stop and span.start < address + length
+
+
+class ServoEmulator(ServoInstructions):
     """One X-series servo.
 
     Args:
@@ -91,16 +129,17 @@ class ServoEmulator:
         fast_read: whether the firmware has Fast Sync Read and Fast Bulk Read; ``False``
             emulates older firmware, which does not answer them (attribute ``fast_read``).
 
+    Attributes:
+        thermal: the winding temperature model.
+
     Raises:
         BusError: unknown model or item, or a bad ID.
     """
 
     def __init__(self, servo_id: int = 1, model: str | int = "XM430-W350", *,
                  registers: Mapping[str, int] | None = None, fast_read: bool = True):
-        self.spec: ModelSpec = model_spec(model)
+        super().__init__(model)
         self.fast_read = bool(fast_read)
-        self.mem = bytearray(self.spec.size)
-        self._items = self.spec.table
         self.goal_history: list[tuple[float, int]] = []
         self.clock: Callable[[], float] | None = None
         self.lock: AbstractContextManager[object] = nullcontext()
@@ -110,10 +149,11 @@ class ServoEmulator:
         self._partial = False  # only Present Position is current (the rest is stale)
         self._wd_last = 0.0
         self._registered: tuple[int, bytes] | None = None
-        self._ranges: dict[tuple[int, int], tuple[tuple[ControlItem, ...], int]] = {}
-        self._direct_end = min(224, len(self.mem))  # reads below here hold no indirect data
+        self.layout_changed: Callable[[], None] | None = None  # the bus's routing hook
+        self.thermal = ThermalModel(self.spec)
         self.shaft = ShaftModel(self.spec, self.mem)
         self._factory_reset(0xFF)
+        self._supply = self._raw("present_input_voltage")
         if not 0 <= servo_id <= 252:
             raise BusError(f"servo ID {servo_id} is outside 0-252")
         self._set("id", servo_id)
@@ -123,17 +163,9 @@ class ServoEmulator:
 
     # -- registers --------------------------------------------------------------------------
 
-    def _item(self, name: str) -> ControlItem:
-        try:
-            return self._items[name]
-        except KeyError:
-            raise BusError(f"{self.spec.name} has no control-table item {name!r}") from None
-
     def _get(self, name: str) -> int:
         self._refresh()
-        it = self._item(name)
-        return int.from_bytes(self.mem[it.address:it.address + it.size], "little",
-                              signed=it.signed)
+        return self._raw(name)
 
     def get(self, name: str) -> int:
         """The value of item ``name`` (signed items as signed integers), caught up to now."""
@@ -143,115 +175,238 @@ class ServoEmulator:
             return self._get(name)
 
     def set(self, name: str, value: int) -> None:
-        """Store ``value`` in item ``name`` directly (after catching up), bypassing checks."""
+        """Store ``value`` in item ``name`` directly (after catching up), bypassing checks.
+
+        Present Position moves the shaft there, Present Temperature sets the winding
+        temperature and Present Input Voltage the supply; limits are then checked.
+        """
         with self.lock:
             if self.clock is not None:
                 self.advance(self.clock())
             self._set(name, value)
+            if name in ("present_temperature", "present_input_voltage", "temperature_limit",
+                        "max_voltage_limit", "min_voltage_limit"):
+                self._check_health()
 
     def _set(self, name: str, value: int) -> None:
-        it = self._item(name)
         if name == "present_position":
             self.shaft.pos = float(value)
-        mask = (1 << (8 * it.size)) - 1
-        self.mem[it.address:it.address + it.size] = (int(value) & mask).to_bytes(it.size, "little")
+        elif name == "present_temperature":
+            self.thermal.temperature_c = float(value)
+        elif name == "present_input_voltage":
+            self._supply = int(value)
+        self._store(name, value)
+        if name in ("id", "secondary_id", "protocol_type"):
+            self._layout_changed()
+
+    def _layout_changed(self) -> None:
+        if self.layout_changed is not None:
+            self.layout_changed()
 
     @property
     def id(self) -> int:
         """Current ID (address 7)."""
-        return self.mem[7]
+        return self.mem[_ID]
+
+    @property
+    def baud_code(self) -> int:
+        """Current Baud Rate register value (address 8)."""
+        return self.mem[_BAUD]
+
+    @property
+    def secondary_id(self) -> int:
+        """Secondary ID (address 12; 253-255: none)."""
+        return self.mem[_SECONDARY]
+
+    @property
+    def protocol(self) -> int:
+        """Protocol Type (address 13): 1 (Protocol 1.0) or 2."""
+        return self.mem[_PROTOCOL]
+
+    @property
+    def firmware(self) -> int:
+        """Firmware Version (address 6)."""
+        return self.mem[_FIRMWARE]
 
     @property
     def baud(self) -> int:
         """Current baud rate [bit/s] from Baud Rate (address 8)."""
-        return BAUD_RATES.get(self.mem[8], 0)
+        return BAUD_RATES.get(self.mem[_BAUD], 0)
 
     @property
     def torque(self) -> bool:
         """Whether Torque Enable is on."""
-        return self.mem[64] == 1
+        return self.mem[_TORQUE] == 1
 
     @property
     def return_delay_s(self) -> float:
         """Return Delay Time [s] (2 us units)."""
-        return self.mem[9] * 2e-6
+        return self.mem[_RDT] * 2e-6
 
     @property
     def status_return_level(self) -> int:
         """Status Return Level (0 Ping only, 1 + reads, 2 all)."""
-        return self.mem[68]
+        return self.mem[_SRL]
 
     @property
     def alert(self) -> bool:
         """Whether Hardware Error Status is non-zero (replies carry the Alert bit)."""
-        return self.mem[70] != 0
+        return self.mem[_HW_ERROR] != 0
+
+    @property
+    def actual_position(self) -> float:
+        """The physical shaft [ticks, CCW positive]: Present Position without the frame."""
+        with self.lock:
+            if self.clock is not None:
+                self.advance(self.clock())
+            direction, offset = frame_of(self.mem)
+            return direction * (self.shaft.pos - offset)
+
+    # -- the physical world -----------------------------------------------------------------
+
+    def _catch_up(self) -> None:
+        if self.clock is not None:
+            self.advance(self.clock())
+
+    def hold(self, low: float | None, high: float | None) -> None:
+        """Put a mechanical stop on the shaft: it stays in ``[low, high]``.
+
+        Bounds are Present Position ticks; ``None`` for no stop on that side (both ``None``
+        removes the stop).
+        """
+        with self.lock:
+            self._catch_up()
+            self.shaft.hold(low, high)
+            self._stale = True
+
+    def stall(self) -> None:
+        """Hold the shaft where it is (a load it cannot move); :meth:`release` frees it."""
+        with self.lock:
+            self._catch_up()
+            self.shaft.stall()
+            self._stale = True
+
+    def release(self) -> None:
+        """Remove a mechanical stop."""
+        self.hold(None, None)
+
+    def set_input_voltage(self, volts: float) -> None:
+        """Set the supply voltage [V] (Present Input Voltage, 0.1 V units) and check it."""
+        self.set("present_input_voltage", round(volts * 10.0))
 
     # -- errors, reboot, reset ---------------------------------------------------------------
+
+    def _raise_error(self, bits: int) -> None:
+        mem = self.mem
+        mem[_HW_ERROR] |= bits & 0xFF
+        if mem[_SHUTDOWN] & bits:
+            mem[_TORQUE] = 0
+            self.shaft.stop()
+            self._stale = True
+
+    def _check_health(self) -> None:
+        self.mem[_TEMPERATURE] = max(0, min(255, round(self.thermal.temperature_c)))
+        self.mem[_VOLTAGE:_VOLTAGE + 2] = max(0, min(65535, self._supply)).to_bytes(2, "little")
+        bits = limit_errors(self.mem)
+        if bits & ~self.mem[_HW_ERROR]:
+            self._raise_error(bits)
 
     def inject_hardware_error(self, bits: int = OVERLOAD) -> None:
         """Raise hardware error ``bits`` (Shutdown bit layout); shutdown if enabled in 63."""
         with self.lock:
-            if self.clock is not None:
-                self.advance(self.clock())
-            self.mem[70] |= bits & 0xFF
-            if self.mem[63] & bits:
-                self.mem[64] = 0
-                self.shaft.stop()
+            self._catch_up()
+            self._raise_error(bits)
 
     def inject_overload(self) -> None:
         """An overload error (bit 5), which the default Shutdown (52) turns into shutdown."""
         self.inject_hardware_error(OVERLOAD)
 
     def _factory_reset(self, option: int) -> None:
-        keep_id, keep_baud = self.mem[7], self.mem[8]
-        for it in self._items.values():
-            self.mem[it.address:it.address + it.size] = (
-                it.default & ((1 << (8 * it.size)) - 1)).to_bytes(it.size, "little")
+        keep_id, keep_baud = self.mem[_ID], self.mem[_BAUD]
+        before = frame_of(self.mem)
+        self._defaults()
         if option in (0x01, 0x02):
-            self.mem[7] = keep_id
+            self.mem[_ID] = keep_id
         if option == 0x02:
-            self.mem[8] = keep_baud
+            self.mem[_BAUD] = keep_baud
+        self.shaft.pos = remap(self.shaft.pos, before, frame_of(self.mem))
         self.shaft.invalidate()
+        self._layout_changed()
 
     def reboot(self, now: float) -> None:
-        """Reboot: RAM back to defaults, hardware errors cleared, the shaft where it is."""
+        """Reboot: RAM to defaults, errors cleared and re-checked, position in one turn.
+
+        The temperature and the supply voltage are physical and stay. With Startup
+        Configuration bit 0 the servo boots with torque on.
+        """
         self.advance(now)
-        pos = round(self.shaft.pos)
-        for it in self._items.values():
-            if it.memory == "RAM":
-                self.mem[it.address:it.address + it.size] = (
-                    it.default & ((1 << (8 * it.size)) - 1)).to_bytes(it.size, "little")
+        pos = round(fold(self.shaft.pos, frame_of(self.mem), self.spec.ticks_per_rev))
+        self._defaults("RAM")
         self._set("present_position", pos)
-        self._set("goal_position", pos)
+        self._store("goal_position", pos)
         self.shaft.stop()
         self.shaft.invalidate()
+        self.shaft.goal_written()
         self._registered = None
         self._t0 = now
         self._wd_last = now
+        self._check_health()
+        if self.mem[_STARTUP] & 0x01:
+            self._torque_on(now)
+        self._stale = True
 
     # -- time -------------------------------------------------------------------------------
 
     def advance(self, now: float) -> None:
-        """Run the motion model, the watchdog and the tick up to time ``now`` [s]."""
+        """Run the motion, the temperature, the watchdog and the tick up to ``now`` [s].
+
+        The step is split at the instants the Bus Watchdog or the Temperature Limit trip.
+        """
         if self._t is None:
             self._t = self._t0 = self._wd_last = now
         if now <= self._t:
             if self._partial:  # the rest of the present values, as of the last read
                 self._refresh()
             return
-        shaft = self.shaft
-        wd = self.mem[98]
-        if 0 < wd <= 127 and self.mem[64]:
-            deadline = self._wd_last + wd * 0.02
-            if deadline < now:
-                shaft.move(max(deadline, self._t) - self._t)
-                self._t = max(deadline, self._t)
-                self.mem[98] = 0xFF
-                self._set("goal_position", round(shaft.pos))
+        shaft, mem, thermal = self.shaft, self.mem, self.thermal
+        wd = mem[_WATCHDOG]
+        bound = type(shaft).publish is not _PLAIN_PUBLISH  # a shaft that is a simulated joint
+        if not bound and not shaft.pressing and thermal.temperature_c == thermal.idle_c and (
+                not 0 < wd <= 127 or not mem[_TORQUE] or self._wd_last + wd * 0.02 >= now):
+            shaft.move(now - self._t)  # nothing can happen on the way: one step
+            self._t = now
+            self._stale = True
+            self._partial = False
+            return
+        while self._t < now:
+            t = self._t
+            end, event = now, 0
+            wd = mem[_WATCHDOG]
+            if 0 < wd <= 127 and mem[_TORQUE]:
+                deadline = self._wd_last + wd * 0.02
+                if deadline < end:
+                    end, event = max(deadline, t), 1
+            if not mem[_TORQUE]:
+                current = 0.0
+            elif bound:  # the current it last published (the simulated actuator's)
+                current = abs(_I16.unpack_from(mem, _PRESENT_CURRENT)[0]) * self.spec.current_unit_a
+            else:
+                current = shaft.heat_current_a()
+            if current or thermal.temperature_c != thermal.idle_c:
+                if not mem[_HW_ERROR] & OVERHEATING:
+                    hot = t + thermal.time_to_reach(mem[_TEMP_LIMIT], current)
+                    if hot < end:
+                        end, event = max(hot, t), 2
+                thermal.heat(end - t, current)
+            shaft.move(end - t)
+            self._t = end
+            if event == 1:
+                mem[_WATCHDOG] = 0xFF
+                self._store("goal_position", round(shaft.pos))
                 shaft.time_cap = None
-                self.mem[104:108] = bytes(4)
-        shaft.move(now - self._t)
-        self._t = now
+                mem[_GOAL_VEL:_GOAL_VEL + 4] = bytes(4)
+            elif event == 2:
+                self._raise_error(OVERHEATING)
         self._stale = True
         self._partial = False
 
@@ -261,7 +416,8 @@ class ServoEmulator:
             self._stale = self._partial = False
             self.shaft.publish()
             tick = int((self._t - self._t0) * 1000.0) % 32768
-            self.mem[120:122] = tick.to_bytes(2, "little")
+            self.mem[_TICK:_TICK + 2] = tick.to_bytes(2, "little")
+            self.mem[_TEMPERATURE] = max(0, min(255, round(self.thermal.temperature_c)))
 
     # -- memory access with the firmware's checks --------------------------------------------
 
@@ -269,247 +425,107 @@ class ServoEmulator:
         """``(error, data)`` of a Read of ``length`` bytes from ``address``."""
         end = address + length
         if self._stale:
-            if 132 <= address and end <= 136 and length and self._t is not None \
-                    and type(self.shaft).publish is _PLAIN_PUBLISH:
+            if _PRESENT_POS <= address and end <= _PRESENT_END and length and \
+                    self._t is not None and type(self.shaft).publish is _PLAIN_PUBLISH:
                 # Present Position alone (the streaming read): the other present values
                 # are computed when something observes them.
                 self.shaft.publish_position()
                 self._partial = True
                 return _NONE, bytes(self.mem[address:end])
             self._refresh()
-        if 0 < length and end <= self._direct_end:  # no indirect data in the range
-            return _NONE, bytes(self.mem[address:end])
-        if length == 0:
-            return ErrorCode.DATA_LENGTH, b""
-        if address + length > len(self.mem):
-            return ErrorCode.ACCESS, b""
-        data = bytearray(self.mem[address:address + length])
-        if address + length > 224 and address < 252:
-            for k in range(max(address, 224), min(address + length, 252)):
-                data[k - address] = self._indirect_target(168 + 2 * (k - 224))
-        if address + length > 634 and address < 662 and len(self.mem) > 634:
-            for k in range(max(address, 634), min(address + length, 662)):
-                data[k - address] = self._indirect_target(578 + 2 * (k - 634))
-        return ErrorCode.NONE, bytes(data)
-
-    def _indirect_target(self, address_item: int) -> int:
-        target = self.mem[address_item] | self.mem[address_item + 1] << 8
-        return self.mem[target] if target < len(self.mem) else 0
-
-    def _check_write(self, address: int, data: bytes) -> int:
-        end = address + len(data)
-        if not data:
-            return ErrorCode.DATA_LENGTH
-        if end > len(self.mem):
-            return ErrorCode.ACCESS
-        key = (address, len(data))
-        cached = self._ranges.get(key)
-        if cached is None:
-            items = tuple(items_in_range(self.spec, address, len(data)))
-            shape: int = ErrorCode.NONE
-            if any(it.address < address or it.address + it.size > end for it in items):
-                shape = ErrorCode.DATA_LENGTH
-            elif sum(it.size for it in items) != len(data):
-                shape = ErrorCode.ACCESS
-            cached = self._ranges[key] = (items, shape)
-        items, shape = cached
-        if shape:
-            return shape
-        torque = self.mem[64] == 1
-        for it in items:
-            if it.access == "R" or (torque and it.memory == "EEPROM"):
-                return ErrorCode.ACCESS
-        for it in items:
-            off = it.address - address
-            value = int.from_bytes(data[off:off + it.size], "little", signed=it.signed)
-            if not self._in_range(it, value):
-                return ErrorCode.DATA_RANGE
-        return ErrorCode.NONE
-
-    def _in_range(self, it: ControlItem, value: int) -> bool:
-        name = it.name
-        if name in _GOALS and self.mem[98] == 0xFF:
-            return False
-        if name == "goal_position" and self.mem[11] == 3:
-            return self._get("min_position_limit") <= value <= self._get("max_position_limit")
-        if name == "goal_velocity":
-            return abs(value) <= self._get("velocity_limit")
-        if name == "goal_current" and "current_limit" in self._items:
-            return abs(value) <= self._get("current_limit")
-        if name == "goal_pwm":
-            return abs(value) <= self._get("pwm_limit")
-        if name == "operating_mode":
-            return value in self.spec.operating_modes
-        if name == "baud_rate":
-            return value in self.spec.baud_rates
-        return it.min <= value <= it.max
+        return self.read_memory(address, length)
 
     def write(self, address: int, data: bytes, now: float) -> int:
         """Write ``data`` at ``address`` with the firmware's checks; returns the error code."""
         data = bytes(data)
-        if address == 116 and len(data) == 4:  # the streaming fast path: Goal Position alone
+        mem = self.mem
+        if address == _GOAL and len(data) == 4:  # the streaming fast path: Goal Position alone
             goal = int(_I32.unpack(data)[0])
             self.goal_history.append((now, goal))
-            mem = self.mem
-            if mem[98] == 0xFF or not -1_048_575 <= goal <= 1_048_575:
+            if mem[_WATCHDOG] == 0xFF or not -1_048_575 <= goal <= 1_048_575:
                 return ErrorCode.DATA_RANGE
-            if mem[11] == 3:
-                high, low = _POSITION_LIMITS.unpack_from(mem, 48)
+            if mem[_MODE] == 3:
+                high, low = _POSITION_LIMITS.unpack_from(mem, _MAX_POSITION)
                 if not low <= goal <= high:
                     return ErrorCode.DATA_RANGE
-            mem[116:120] = data
+            mem[_GOAL:_GOAL_END] = data
             self.shaft.goal_written()
+            if not mem[_TORQUE] and mem[_DRIVE] & 0x08:
+                self._torque_on(now, keep_goal=True)
             return ErrorCode.NONE
-        if address <= 116 and address + len(data) >= 120:
-            self.goal_history.append((now, int.from_bytes(data[116 - address:120 - address],
-                                                          "little", signed=True)))
-        if 224 <= address < 252 or (634 <= address < 662 and len(self.mem) >= 662):
+        if address <= _GOAL and address + len(data) >= _GOAL_END:
+            self.goal_history.append((now, int.from_bytes(
+                data[_GOAL - address:_GOAL_END - address], "little", signed=True)))
+        if self.is_indirect(address):
             return self._write_indirect(address, data, now)
-        err = self._check_write(address, data)
+        err = self.check_write(address, data)
         if err:
             return err
         self._apply(address, data, now)
         return ErrorCode.NONE
 
     def _write_indirect(self, address: int, data: bytes, now: float) -> int:
-        if address + len(data) > (252 if address < 252 else 662):
+        runs = self.indirect_runs(address, data)
+        if runs is None:
             return ErrorCode.ACCESS
-        targets = []
-        for k in range(address, address + len(data)):
-            item_addr = 168 + 2 * (k - 224) if k < 252 else 578 + 2 * (k - 634)
-            targets.append(self.mem[item_addr] | self.mem[item_addr + 1] << 8)
-        runs: list[tuple[int, bytearray]] = []
-        for tgt, byte in zip(targets, data, strict=True):
-            if runs and runs[-1][0] + len(runs[-1][1]) == tgt:
-                runs[-1][1].append(byte)
-            else:
-                runs.append((tgt, bytearray((byte,))))
         for tgt, chunk in runs:
-            err = self._check_write(tgt, bytes(chunk))
+            err = self.check_write(tgt, chunk)
             if err:
                 return err
         for tgt, chunk in runs:
-            if tgt <= 116 and tgt + len(chunk) >= 120:
+            if tgt <= _GOAL and tgt + len(chunk) >= _GOAL_END:
                 self.goal_history.append((now, int.from_bytes(
-                    chunk[116 - tgt:120 - tgt], "little", signed=True)))
-            self._apply(tgt, bytes(chunk), now)
+                    chunk[_GOAL - tgt:_GOAL_END - tgt], "little", signed=True)))
+            self._apply(tgt, chunk, now)
         return ErrorCode.NONE
 
-    def _apply(self, address: int, data: bytes, now: float) -> None:
-        end = address + len(data)
-        if address <= 64 < end and data[64 - address] == 1:
-            if self.mem[70] & self.mem[63]:
-                data = data[:64 - address] + b"\x00" + data[65 - address:]
-            elif self.mem[64] == 0:
-                self._set("goal_position", round(self.shaft.pos))
-                self._wd_last = now
-        self.mem[address:end] = data
-        if address <= 98 < end:
-            self._wd_last = now
-        if address <= 116 < end:
-            self.shaft.goal_written()
-        if address <= 64 < end and self.mem[64] == 0:
-            self.shaft.stop()
+    def _torque_on(self, now: float, keep_goal: bool = False) -> None:
+        """Torque 0 -> 1, unless a shutdown holds it off.
 
-    # -- instructions -------------------------------------------------------------------------
-
-    def touch(self, now: float) -> None:
-        """A packet for this servo arrived at ``now``: advance and feed the watchdog."""
-        if self._t is None or now > self._t or self._partial:
-            self.advance(now)
-        self._wd_last = now
-
-    def receive_write(self, address: int, data: bytes, now: float) -> int:
-        """This servo's part of a Sync / Bulk Write arrives at ``now``: touch, then write.
-
-        Returns:
-            The error code of the write (Sync and Bulk Write send no reply).
+        In Position Control Mode the position folds into one turn; the goal is set to where
+        the shaft is, unless a goal update switched torque on.
         """
-        if self._t is None or now > self._t or self._partial:
-            self.advance(now)
-        self._wd_last = now
-        return self.write(address, data, now)
-
-    def receive_read(self, address: int, length: int, now: float,
-                     fast: bool = False) -> tuple[int, bytes] | None:
-        """This servo's part of a Sync / Bulk (or Fast) Read arrives at ``now``.
-
-        Returns:
-            ``(error byte with the Alert bit, data)`` of its answer, or ``None`` when it
-            does not answer (Status Return Level 0, or a Fast Read without firmware support).
-        """
-        if self._t is None or now > self._t or self._partial:
-            self.advance(now)
-        self._wd_last = now
         mem = self.mem
-        if not mem[68] or (fast and not self.fast_read):
-            return None
-        error, data = self.read(address, length)
-        return ((error | 0x80) if mem[70] else error), data
+        if mem[_HW_ERROR] & mem[_SHUTDOWN] or mem[_TORQUE]:
+            return
+        if mem[_MODE] == 3:
+            self.shaft.pos = fold(self.shaft.pos, frame_of(mem), self.spec.ticks_per_rev)
+            self.shaft.invalidate()
+        if not keep_goal:
+            self._store("goal_position", round(self.shaft.pos))
+            self.shaft.goal_written()
+        mem[_TORQUE] = 1
+        self._wd_last = now
+        self._stale = True
 
-    def execute(self, instruction: int, params: bytes, now: float) -> tuple[int, bytes]:
-        """Execute a unicast or broadcast instruction (not the Sync/Bulk forms).
-
-        Returns:
-            ``(error, reply_params)``; the caller decides whether a reply is sent.
-        """
-        try:
-            if instruction == Instruction.PING:
-                model = self._get("model_number")
-                return ErrorCode.NONE, bytes((model & 0xFF, model >> 8, self.mem[6]))
-            if instruction == Instruction.READ:
-                return self.read(*parse_read_params(params))
-            if instruction == Instruction.WRITE:
-                return self.write(*parse_write_params(params), now), b""
-            if instruction == Instruction.REG_WRITE:
-                address, data = parse_write_params(params)
-                err = self._check_write(address, data)
-                if not err:
-                    self._registered = (address, data)
-                    self.mem[69] = 1
-                return err, b""
-            if instruction == Instruction.ACTION:
-                if self._registered is None:
-                    return ErrorCode.INSTRUCTION, b""
-                address, data = self._registered
-                self._registered = None
-                self.mem[69] = 0
-                return self.write(address, data, now), b""
-            if instruction in (Instruction.REBOOT, Instruction.FACTORY_RESET):
-                if instruction == Instruction.FACTORY_RESET and (
-                        len(params) != 1 or params[0] not in (0x01, 0x02, 0xFF)):
-                    return (ErrorCode.DATA_LENGTH if len(params) != 1
-                            else ErrorCode.DATA_RANGE), b""
-                return ErrorCode.NONE, b""
-            if instruction == Instruction.CLEAR:
-                if params != _CLEAR_KEY:
-                    return ErrorCode.DATA_RANGE, b""
-                if self.shaft.vel != 0.0:
-                    return ErrorCode.RESULT_FAIL, b""
-                self._set("present_position", round(self.shaft.pos) % self.spec.ticks_per_rev)
-                self.shaft.publish()
-                return ErrorCode.NONE, b""
-        except PacketError:
-            return ErrorCode.DATA_LENGTH, b""
-        return ErrorCode.INSTRUCTION, b""
-
-    def after_reply(self, instruction: int, params: bytes, now: float) -> None:
-        """Effects that follow the reply: Reboot and Factory Reset."""
-        if instruction == Instruction.REBOOT:
-            self.reboot(now)
-        elif instruction == Instruction.FACTORY_RESET and len(params) == 1 \
-                and params[0] in (0x01, 0x02, 0xFF):
-            self._factory_reset(params[0])
-            self.reboot(now)
-
-    def error_byte(self, error: int) -> int:
-        """``error`` with the Alert bit added while a hardware error is present."""
-        return (error | ErrorCode.ALERT) if self.mem[70] else error
-
-    def replies_to(self, instruction: int) -> bool:
-        """Whether Status Return Level lets this servo answer ``instruction``."""
-        if instruction == 0x01:  # Ping
-            return True
-        if instruction in _READ_CODES:
-            return self.mem[68] >= 1
-        return self.mem[68] >= 2
+    def _apply(self, address: int, data: bytes, now: float) -> None:
+        mem = self.mem
+        end = address + len(data)
+        frame = _covers(address, len(data), _FRAME_BYTES)
+        before = frame_of(mem) if frame else (1, 0)
+        mode_before = mem[_MODE]
+        torque_on = address <= _TORQUE < end and data[_TORQUE - address] == 1
+        if torque_on:
+            data = data[:_TORQUE - address] + bytes((mem[_TORQUE],)) + data[_TORQUE - address + 1:]
+        mem[address:end] = data
+        if address <= _PROTOCOL and _ID < end:  # ID, Secondary ID or Protocol Type
+            self._layout_changed()
+        if frame:
+            shaft = self.shaft
+            shaft.pos = remap(shaft.pos, before, frame_of(mem))
+            if mem[_MODE] == 3 and mode_before != 3:
+                shaft.pos = fold(shaft.pos, frame_of(mem), self.spec.ticks_per_rev)
+            shaft.invalidate()
+            self._stale = True
+        if torque_on:
+            self._torque_on(now)
+        if address <= _WATCHDOG < end:
+            self._wd_last = now
+        if address < _GOAL_END and _GOAL < end:
+            self.shaft.goal_written()
+        if address <= _TORQUE < end and mem[_TORQUE] == 0:
+            self.shaft.stop()
+        elif address < _GOAL_END and _GOAL_PWM < end and not mem[_TORQUE] and mem[_DRIVE] & 0x08:
+            self._torque_on(now, keep_goal=True)  # Torque On by Goal Update
+        if _covers(address, len(data), _HEALTH_BYTES):
+            self._check_health()

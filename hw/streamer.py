@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hw.bus import DynamixelBus
 from hw.errors import BusError, BusTimeoutError, PortError, SafetyError, ServoHardwareError
+from hw.imu import ImuReader, ImuSample
 from hw.safety import SafetyGuard
 from hw.units import ServoGroup, rad_per_tick
 
@@ -127,6 +128,8 @@ class StreamStats:
     stopped_reason: str = ""
     stop_detail: str = ""
     final_torque: str = ""
+    imu_reads: int = 0
+    imu_failures: int = 0
     starts: list[float] = field(default_factory=list, repr=False)
     bus_times: list[float] = field(default_factory=list, repr=False)
 
@@ -167,19 +170,25 @@ class Streamer:
         on_cycle: called with the cycle index at the start of every cycle (tests use it to
             inject faults or signals).
         handle_signals: turn SIGINT / SIGTERM into a safe stop while running (main thread).
+        imu: read the sub-controller's IMU every cycle, after the positions (a failed IMU
+            read is counted in ``imu_failures`` and does not stop the stream); the latest
+            reading is :attr:`last_imu`.
     """
 
     def __init__(self, bus: DynamixelBus, group: ServoGroup, *,
                  config: StreamConfig | None = None,
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
-                 on_cycle: Callable[[int], None] | None = None, handle_signals: bool = True):
+                 on_cycle: Callable[[int], None] | None = None, handle_signals: bool = True,
+                 imu: ImuReader | None = None):
         self.bus, self.group = bus, group
         self.config = config or StreamConfig()
         self.period = 1.0 / self.config.rate_hz
         self.guard = SafetyGuard(group, self.period)
         self.clock, self.sleep, self.on_cycle = clock, sleep, on_cycle
         self.handle_signals = handle_signals
+        self.imu = imu
+        self.last_imu: ImuSample | None = None
         self._stop_request: str | None = None
         self._last_warn = -math.inf
         self._last_step = np.zeros(len(group), dtype=np.int64)
@@ -353,6 +362,8 @@ class Streamer:
                     raise _StopError("tracking_error",
                                 f"{group.label(j)}: tracking error {err[j]:.3f} rad exceeds "
                                 f"{cfg.max_tracking_error_rad} rad")
+                if self.imu is not None:
+                    self._read_imu(stats)
             except BusTimeoutError as exc:
                 stats.read_failures += 1
                 failures += 1
@@ -378,6 +389,14 @@ class Streamer:
                 while end > due + self.period:
                     due += self.period
                     stats.skipped_cycles += 1
+
+    def _read_imu(self, stats: StreamStats) -> None:
+        assert self.imu is not None
+        try:
+            self.last_imu = self.imu.read()
+            stats.imu_reads += 1
+        except BusTimeoutError:
+            stats.imu_failures += 1
 
     def _torque_off_quietly(self) -> None:
         """Torque off on every servo after an unexpected error (best effort)."""

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hw.control_table import MODELS
 from hw.errors import SafetyError
 
 __all__ = [
@@ -32,9 +33,10 @@ __all__ = [
     "rad_per_tick",
 ]
 
-TICKS_PER_REV = 4096
-CENTER_TICK = 2048
-MAX_TICK = 4095
+TICKS_PER_REV = MODELS["XM430-W350"].ticks_per_rev  # the same for every X model in MODELS
+assert all(m.ticks_per_rev == TICKS_PER_REV for m in MODELS.values())
+CENTER_TICK = TICKS_PER_REV // 2
+MAX_TICK = TICKS_PER_REV - 1
 _TICKS_PER_RAD = TICKS_PER_REV / (2.0 * math.pi)
 # Limits may reach this many ticks past the servo's range (+-pi reaches tick 4096); the tick
 # limits are then the range's ends.

@@ -331,6 +331,90 @@ def test_the_bus_watchdog_stops_a_silent_servo(rig: Rig) -> None:
         assert bus.read(1, ADDR["bus_watchdog"], 1) == 0
 
 
+# -- the e-manual's rules on every backend (issue items 1-4) ----------------------------------
+# On a real robot these write EEPROM with torque off and restore it; the broadcast Factory
+# Reset test runs there only with FPCA_ROBOT_RESET_TEST=1 and firmware 42 or later.
+
+_TEMP_LIMIT, _HOMING, _MODE = 31, 20, 11
+
+
+def _reboot_and_wait(bus: DynamixelBus, servo_id: int) -> None:
+    bus.reboot(servo_id)
+    deadline = time.monotonic() + 2.0
+    while True:
+        try:
+            bus.ping(servo_id)
+            return
+        except BusTimeoutError:
+            if time.monotonic() > deadline:
+                raise
+
+
+def test_broadcast_factory_reset_all_is_ignored_by_firmware_42(rig: Rig) -> None:
+    """protocol2.md: a broadcast Factory Reset with option 0xFF "will NOT be activated"
+    from X-series firmware 42."""
+    with rig.open(torque_off_on_close=False) as bus:
+        infos = bus.ping_all(rig.ids)
+        if rig.vbus is None and (os.environ.get("FPCA_ROBOT_RESET_TEST") != "1"
+                                 or min(i.firmware for i in infos) < 42):
+            pytest.skip("set FPCA_ROBOT_RESET_TEST=1 (firmware 42 or later) to try it here")
+        bus.packet.factoryReset(bus.port, 0xFE, 0xFF)
+        time.sleep(0.05)
+        assert [i.servo_id for i in bus.ping_all(rig.ids)] == list(rig.ids)
+
+
+def test_a_temperature_limit_below_the_temperature_shuts_down_until_reboot(rig: Rig) -> None:
+    """Shutdown(63): Overheating (bit 2, in the factory 52) clears Torque Enable; "REBOOT is
+    the only method" to clear it; Temperature Limit(31) is the threshold."""
+    servo_id = rig.ids[0]
+    with rig.open(torque_off_on_close=False) as bus:
+        bus.write(servo_id, ADDR["torque_enable"], 1, 0)
+        limit = bus.read(servo_id, _TEMP_LIMIT, 1)
+        temperature = bus.read(servo_id, 146, 1)
+        try:
+            bus.write(servo_id, _TEMP_LIMIT, 1, max(0, temperature - 5))
+            assert bus.hardware_errors([servo_id])[servo_id] & 0x04
+        finally:
+            bus.write(servo_id, _TEMP_LIMIT, 1, limit)
+        _reboot_and_wait(bus, servo_id)
+        assert bus.hardware_errors([servo_id])[servo_id] == 0
+
+
+def test_present_position_folds_into_one_turn_on_a_switch_to_position_mode(rig: Rig) -> None:
+    """Present Position(132) "is reset with the value within 1 rev (0 ~ 4,095) when
+    Operating Mode(11) is changed to Position Control Mode"."""
+    servo_id = rig.ids[0]
+    with rig.open(torque_off_on_close=False) as bus:
+        bus.write(servo_id, ADDR["torque_enable"], 1, 0)
+        mode = bus.read(servo_id, _MODE, 1)
+        try:
+            bus.write(servo_id, _MODE, 1, 4)
+            if rig.vbus is not None:
+                rig.vbus.servo(servo_id).set("present_position", 6644)
+            bus.write(servo_id, _MODE, 1, 3)
+            present = bus.read(servo_id, ADDR["present_position"], 4)
+            assert 0 <= present <= 4095
+            if rig.vbus is not None:
+                assert present == 6644 - 4096
+        finally:
+            bus.write(servo_id, _MODE, 1, mode)
+
+
+def test_homing_offset_shifts_present_position(rig: Rig) -> None:
+    """Homing Offset(20): "Present Position(132) = Actual Position + Homing Offset(20)"."""
+    servo_id = rig.ids[0]
+    with rig.open(torque_off_on_close=False) as bus:
+        bus.write(servo_id, ADDR["torque_enable"], 1, 0)
+        offset = bus.read(servo_id, _HOMING, 4)
+        before = bus.read(servo_id, ADDR["present_position"], 4)
+        try:
+            bus.write(servo_id, _HOMING, 4, (offset + 100) & 0xFFFFFFFF)
+            after = bus.read(servo_id, ADDR["present_position"], 4)
+            assert abs(after - before - 100) <= (0 if rig.vbus is not None else 3)
+        finally:
+            bus.write(servo_id, _HOMING, 4, offset)
+
+
 def test_unsupported_baud_and_missing_port_are_port_errors() -> None:
     with pytest.raises(PortError, match="baud rate 250000 is not supported"):
         DynamixelBus("/dev/null", baud=250_000)

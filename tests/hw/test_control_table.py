@@ -52,10 +52,18 @@ def test_model_figures() -> None:
     assert xm.velocity_unit_rad_s * 200 == pytest.approx(4.796, abs=1e-3)
     xl = model_spec(1060)
     assert xl.name == "XL430-W250" and xl.stall_torque_nm == pytest.approx(1.5)
-    assert xl.no_load_speed_rad_s == pytest.approx(57 * 2 * math.pi / 60)
+    assert xl.no_load_speed_rad_s == pytest.approx(61 * 2 * math.pi / 60)  # at 12 V
     assert "current_limit" not in xl.table and 0 not in xl.operating_modes
     assert {model_spec(n).model_number for n in ("XM430-W210", "XM540-W270")} == {1030, 1120}
     assert BAUD_RATES[4] == 2_000_000 and BAUD_RATES[6] == 4_000_000
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_no_load_speed_agrees_with_the_factory_velocity_limit(name: str) -> None:
+    """Each model's factory Velocity Limit(44) is its no-load speed at 12 V in 0.229 rpm."""
+    spec = model_spec(name)
+    limit_rpm = spec.table["velocity_limit"].default * spec.velocity_unit_rpm
+    assert limit_rpm == pytest.approx(spec.no_load_speed_rad_s * 60 / (2 * math.pi), rel=0.03)
 
 
 def test_lookups_by_address_and_name() -> None:

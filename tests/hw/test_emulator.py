@@ -47,7 +47,7 @@ def tx(bus: VirtualBus, servo_id: int, inst: int, params: bytes = b"") -> bytes:
 
 @pytest.fixture
 def bus() -> VirtualBus:
-    b = VirtualBus()
+    b = VirtualBus(wire_model=False)
     b.add_servo(1)
     return b
 
@@ -56,7 +56,7 @@ def bus() -> VirtualBus:
 
 
 def test_ping_reply_is_the_manuals_example() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     bus.add_servo(1, "XM430-W210", firmware_version=0x26)
     assert tx(bus, 1, I.PING) == H("FF FF FD 00 01 07 00 55 00 06 04 26 65 5D")
 
@@ -124,7 +124,7 @@ def test_status_return_level(bus: VirtualBus) -> None:
 
 
 def test_broadcast_ping_answers_in_id_order_and_writes_are_silent() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     for i in (5, 2, 9):
         bus.add_servo(i)
     assert [p.id for p in replies(tx(bus, BROADCAST_ID, I.PING))] == [2, 5, 9]
@@ -157,7 +157,7 @@ def test_reboot_and_factory_reset(bus: VirtualBus) -> None:
 
 
 def test_id_change_moves_the_servo() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     bus.add_servo(3)
     assert tx(bus, 3, I.WRITE, write_params(7, b"\x0c")) == encode_status(3, 0)
     assert tx(bus, 3, I.PING) == b""
@@ -165,7 +165,7 @@ def test_id_change_moves_the_servo() -> None:
 
 
 def test_an_id_clash_loses_no_servo() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     first, second = bus.add_servo(1), bus.add_servo(2)
     tx(bus, 2, I.WRITE, write_params(7, b"\x01"))
     assert bus.servo(1) is first and tx(bus, 2, I.PING) == b""
@@ -186,7 +186,7 @@ def test_baud_mismatch_is_deaf(bus: VirtualBus) -> None:
        mode=st.sampled_from([3, 4]))
 def test_a_goal_is_accepted_exactly_when_within_limits(lo: int, hi: int, goal: int,
                                                        mode: int) -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     servo = bus.add_servo(1, min_position_limit=lo, max_position_limit=hi, operating_mode=mode)
     reply = decode_packet(tx(bus, 1, I.WRITE, write_params(116, u32(goal))))
     inside = lo <= goal <= hi if mode == 3 else -1_048_575 <= goal <= 1_048_575
@@ -196,7 +196,7 @@ def test_a_goal_is_accepted_exactly_when_within_limits(lo: int, hi: int, goal: i
 
 
 def test_xl430_has_no_current_items() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     bus.add_servo(1, "XL430-W250")
     assert decode_packet(tx(bus, 1, I.PING)).params == H("24 04 2E")  # model 1060
     assert tx(bus, 1, I.WRITE, write_params(102, b"\x00\x00")) == encode_status(1, ACCESS)
@@ -211,7 +211,7 @@ def test_clear_multi_turn(bus: VirtualBus) -> None:
 
 
 def test_a_gap_inside_a_request_drops_it() -> None:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     bus.add_servo(1)
     ping = encode_instruction(1, I.PING)
     bus.write(ping[:6])
@@ -358,7 +358,7 @@ def test_realtime_tick_counts_milliseconds(bus: VirtualBus) -> None:
 
 @pytest.fixture
 def bus4() -> VirtualBus:
-    b = VirtualBus()
+    b = VirtualBus(wire_model=False)
     for i in range(1, 5):
         b.add_servo(i, present_position=1000 + i)
     return b
@@ -452,7 +452,7 @@ def test_sync_read_wire_time_matches_the_facts() -> None:
 
 def test_lost_and_corrupted_replies_are_seeded(bus4: VirtualBus) -> None:
     def run(seed: int, drop: float, corrupt: float) -> list[bytes]:
-        b = VirtualBus(seed=seed)
+        b = VirtualBus(seed=seed, wire_model=False)
         for i in range(1, 5):
             b.add_servo(i)
         b.faults.drop_probability, b.faults.corrupt_probability = drop, corrupt
@@ -487,7 +487,7 @@ def test_vanished_port_raises(bus: VirtualBus) -> None:
 
 def test_clock_is_injectable() -> None:
     now = [10.0]
-    bus = VirtualBus(clock=lambda: now[0])
+    bus = VirtualBus(clock=lambda: now[0], wire_model=False)
     bus.add_servo(1, torque_enable=1, profile_velocity=100)
     tx(bus, 1, I.WRITE, write_params(116, u32(3048)))
     now[0] = 10.5
@@ -510,7 +510,7 @@ def test_bad_setup_is_named() -> None:
     with pytest.raises(BusError, match="already on the bus"):
         VirtualBus({1: ServoEmulator(1), 2: ServoEmulator(2)}).add_servo(2)
     with pytest.raises(BusError, match="no emulated servo with ID 9"):
-        VirtualBus().servo(9)
+        VirtualBus(wire_model=False).servo(9)
     with pytest.raises(BusError, match="not a Dynamixel rate"):
         VirtualBus(baud=123).add_servo(1)
     with pytest.raises(BusError, match="no control-table item 'goal'"):

@@ -29,7 +29,8 @@ def tx(bus: VirtualBus, servo_id: int, inst: int, params: bytes = b"") -> bytes:
 
 
 def _bus(**registers: int) -> VirtualBus:
-    bus = VirtualBus()  # no wire model: both buses keep one clock, moved by advance()
+    # no wire model: both buses keep one clock, moved by advance()
+    bus = VirtualBus(wire_model=False)
     for i in IDS:
         servo = bus.add_servo(i, return_delay_time=0, present_position=2048, **registers)
         servo.set("torque_enable", 1)
@@ -85,7 +86,7 @@ def test_reading_present_position_alone_matches_reading_everything(
 def test_a_goal_written_at_the_instant_of_a_read_does_not_leak_into_that_read() -> None:
     """Without the wire model a read and a write can share one instant: the present values
     of the read are those of that instant, whatever the write does afterwards."""
-    buses = [VirtualBus(), VirtualBus()]
+    buses = [VirtualBus(wire_model=False), VirtualBus(wire_model=False)]
     for bus in buses:
         servo = bus.add_servo(1, present_position=2048)
         servo.set("torque_enable", 1)
@@ -111,7 +112,7 @@ def test_a_servo_bound_elsewhere_keeps_the_full_refresh() -> None:
             calls.append("publish")
             super().publish()
 
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     servo = bus.add_servo(1, present_position=1500)
     servo.shaft = CountingShaft(servo.spec, servo.mem)
     servo.shaft.pos = 1500.0
@@ -126,7 +127,7 @@ def test_a_servo_bound_elsewhere_keeps_the_full_refresh() -> None:
 
 @pytest.fixture
 def mixed() -> VirtualBus:
-    bus = VirtualBus()
+    bus = VirtualBus(wire_model=False)
     for i in (1, 2, 3):
         bus.add_servo(i, present_position=1000 + i).fast_read = i != 2
     return bus
@@ -158,7 +159,7 @@ def test_old_firmware_servo_still_answers_sync_read_and_hears_the_packet(
 
 
 def test_fast_read_flag_defaults_and_constructor() -> None:
-    assert VirtualBus().add_servo(1).fast_read
+    assert VirtualBus(wire_model=False).add_servo(1).fast_read
     old = ServoEmulator(2, "XL430-W250", registers={"return_delay_time": 0}, fast_read=False)
     bus = VirtualBus({2: old})
     assert not bus.servo(2).fast_read and bus.servo(2).get("return_delay_time") == 0

@@ -329,3 +329,40 @@ def test_bus_time_per_cycle_is_the_wire_time_on_the_emulated_clock() -> None:
     n = len(GROUP)
     wire_bytes = (14 + 5 * n) + (14 + n) + (11 + 8 * n - 3)  # sync write, fast read, reply
     assert stats.bus_time_us_mean == pytest.approx(wire_bytes * 10 / 2e6 * 1e6, rel=0.05)
+
+
+def test_a_stalled_servo_overheats_and_the_stream_stops_naming_it() -> None:
+    """A servo held against a load heats (stall current) past its Temperature Limit: the
+    firmware's Overheating shutdown, seen as the Alert bit, stops the stream."""
+    vbus = _virtual()
+    initial = _present(vbus)
+    vbus.servo(13).set("present_temperature", 79)
+
+    def stall(k: int) -> None:
+        if k == 10:
+            vbus.servo(13).stall()
+
+    stats = _run(vbus, *_trajectory(3.0), on_cycle=stall, max_tracking_error_rad=3.0)
+    assert stats.stopped_reason == "hardware_error"
+    assert "servo id 13 (r_knee)" in stats.stop_detail
+    assert "0x04 (overheating)" in stats.stop_detail and "torque is off" in stats.stop_detail
+    assert stats.final_torque == "off" and vbus.servo(13).get("hardware_error_status") == 0x04
+    assert vbus.servo(13).get("present_temperature") >= 80
+    assert not any(vbus.servo(i).torque for i in GROUP.ids)
+    _assert_goal_record_safe(vbus, initial)
+
+
+def test_a_voltage_limit_error_stops_the_stream_though_the_servo_keeps_torque() -> None:
+    """Input Voltage Error is not in the default Shutdown (52): the servo keeps its torque
+    but reports the Alert bit; the stream stops anyway and switches torque off."""
+    vbus = _virtual()
+
+    def brown_out(k: int) -> None:
+        if k == 20:
+            vbus.servo(12).set_input_voltage(9.0)  # below Min Voltage Limit 9.5 V
+
+    stats = _run(vbus, *_trajectory(), on_cycle=brown_out)
+    assert stats.stopped_reason == "hardware_error"
+    assert "servo id 12 (l_hip_pitch)" in stats.stop_detail
+    assert "input voltage" in stats.stop_detail and "keeps its torque" in stats.stop_detail
+    assert stats.final_torque == "off" and not vbus.servo(12).torque
