@@ -20,7 +20,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from sim.errors import SimError
-from sim.model import FOOT_GEOMS, geom_bottom_z, joint_addresses, root_joint
+from sim.model import (
+    FOOT_GEOMS,
+    SOLE_GEOMS,
+    WIDE_FOOT_GEOMS,
+    geom_bottom_z,
+    joint_addresses,
+    root_joint,
+)
 
 __all__ = [
     "FEET",
@@ -48,6 +55,7 @@ class FootNames:
         heel: site at the back of the sole.
         toe: site at the front of the sole.
         sole: site at the centre of the sole.
+        wide: a second sole box of the foot (overlapping ``geom``), or ``""``.
     """
 
     label: str
@@ -55,11 +63,17 @@ class FootNames:
     heel: str
     toe: str
     sole: str
+    wide: str = ""
+
+    @property
+    def geoms(self) -> tuple[str, ...]:
+        """Every sole box of the foot."""
+        return (self.geom, self.wide) if self.wide else (self.geom,)
 
 
 FEET: tuple[FootNames, FootNames] = (
-    FootNames("left", FOOT_GEOMS[0], "l_heel", "l_toe", "l_sole"),
-    FootNames("right", FOOT_GEOMS[1], "r_heel", "r_toe", "r_sole"),
+    FootNames("left", FOOT_GEOMS[0], "l_heel", "l_toe", "l_sole", WIDE_FOOT_GEOMS[0]),
+    FootNames("right", FOOT_GEOMS[1], "r_heel", "r_toe", "r_sole", WIDE_FOOT_GEOMS[1]),
 )
 """The packaged model's feet."""
 
@@ -115,7 +129,7 @@ def _as_frames(name: str, value: ArrayLike, n: int, width: int) -> FloatArray:
 
 
 def floor_fit_root(model: mujoco.MjModel, q: ArrayLike, joint_names: Sequence[str], *,
-                   root_quat: ArrayLike | None = None, foot_geoms: Sequence[str] = FOOT_GEOMS,
+                   root_quat: ArrayLike | None = None, foot_geoms: Sequence[str] = SOLE_GEOMS,
                    floor_z: float = 0.0) -> tuple[FloatArray, FloatArray]:
     """A root path for a trajectory without one: above the origin, lowest sole on the floor.
 
@@ -207,7 +221,7 @@ def _box_sole_corners(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> Flo
 
 
 def replay(model: mujoco.MjModel, qpos: ArrayLike, *, sites: Sequence[str] = FOOT_SITES,
-           foot_geoms: Sequence[str] = FOOT_GEOMS, contacts: bool = False,
+           foot_geoms: Sequence[str] = SOLE_GEOMS, contacts: bool = False,
            progress: Progress | None = None) -> Replay:
     """Forward kinematics (``mj_kinematics`` + ``mj_comPos``) of every frame.
 

@@ -23,6 +23,7 @@ from sim.errors import ModelMismatchError, SimError
 
 __all__ = [
     "FOOT_GEOMS",
+    "SOLE_GEOMS",
     "ROBOT_XML",
     "SCENE_XML",
     "JointAddress",
@@ -55,7 +56,13 @@ SCENE_XML = Path(__file__).with_name("scene.xml")
 """The robot on a floor, with lights and a tracking camera."""
 
 FOOT_GEOMS: tuple[str, str] = ("l_foot", "r_foot")
-"""Names of the sole geoms (boxes) of the packaged model."""
+"""Names of the sole geoms (boxes) of the packaged model: the long box of each foot."""
+
+WIDE_FOOT_GEOMS: tuple[str, str] = ("l_foot_wide", "r_foot_wide")
+"""The second, wider and shorter sole box of each foot (MuJoCo Menagerie's OP3 soles)."""
+
+SOLE_GEOMS: tuple[str, ...] = FOOT_GEOMS + WIDE_FOOT_GEOMS
+"""Every sole box of the packaged model."""
 
 _JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 
@@ -390,7 +397,7 @@ def geom_bottom_z(model: mujoco.MjModel, data: mujoco.MjData, geom: str | int) -
 
 def pelvis_height_on_floor(model: mujoco.MjModel, joint_angles: Mapping[str, float],
                            root_quat: ArrayLike | None = None,
-                           foot_geoms: Sequence[str] = FOOT_GEOMS,
+                           foot_geoms: Sequence[str] = SOLE_GEOMS,
                            floor_z: float = 0.0) -> float:
     """Pelvis height [m] at which the soles rest on a floor at ``floor_z`` in this pose.
 

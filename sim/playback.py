@@ -7,6 +7,13 @@ MuJoCo integrates everything else (contacts, friction, the servos' limited torqu
 robot has *fallen* once its torso tilts more than a limit from upright or its pelvis drops
 below a fraction of the standing height.
 
+A *controller* (any callable of the :class:`StepController` form) may correct the goals:
+every ``control_period`` it gets the time, an IMU-like reading of the torso
+(:class:`ImuSample`: orientation, angular rate and specific force in the torso frame), the
+load on each foot and the trajectory's goal, and returns the goal the servos get, held
+until the next call (as a servo bus would). This module knows nothing of the controller
+beyond that form.
+
 Units: angles [rad], tilt [deg], heights [m], times [s].
 """
 
@@ -16,6 +23,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -25,10 +33,51 @@ from sim.checks import CheckResult
 from sim.errors import SimError
 from sim.model import joint_addresses, pelvis_height_on_floor, root_joint, warning_counts
 
-__all__ = ["PlaybackResult", "physics_checks", "play"]
+__all__ = ["FOOT_GEOM_SETS", "ImuSample", "PlaybackResult", "StepController", "physics_checks",
+           "play"]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 Progress = Callable[[int], None]
+
+FOOT_GEOM_SETS: tuple[tuple[str, ...], ...] = (("l_foot", "l_foot_wide"),
+                                                ("r_foot", "r_foot_wide"))
+"""Sole geoms of each foot (left, right) of the packaged model, for the foot loads."""
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """What an IMU on the torso reads.
+
+    Attributes:
+        quat: torso orientation in the world, ``wxyz``, shape (4,).
+        gyro: angular velocity in the torso frame [rad/s], shape (3,).
+        accel: specific force (acceleration minus gravity) in the torso frame [m/s^2],
+            shape (3,); about ``(0, 0, 9.81)`` at rest upright.
+    """
+
+    quat: FloatArray
+    gyro: FloatArray
+    accel: FloatArray
+
+
+class StepController(Protocol):
+    """A per-cycle controller: sensor readings and the goal in, the corrected goal out."""
+
+    def __call__(self, t: float, imu: ImuSample, foot_load: FloatArray,
+                 goal: FloatArray) -> FloatArray:
+        """The goal to send.
+
+        Args:
+            t: trajectory time [s].
+            imu: the torso IMU reading.
+            foot_load: normal force on each foot [N], shape (F,) (left, right).
+            goal: the trajectory's joint goal [rad], shape (J,).
+
+        Returns:
+            The joint goal to send [rad], shape (J,).
+        """
+        ...
 
 
 @dataclass(frozen=True)
@@ -52,6 +101,8 @@ class PlaybackResult:
         sim_time_s: simulated time [s].
         wall_time_s: wall-clock time the simulation took [s].
         warnings: MuJoCo warnings raised, ``{name: count}``.
+        foot_load: normal floor force on each foot at those times [N], shape (N, F).
+        controlled: whether a controller corrected the goals.
     """
 
     t: FloatArray
@@ -70,6 +121,8 @@ class PlaybackResult:
     sim_time_s: float
     wall_time_s: float
     warnings: dict[str, int] = field(default_factory=dict)
+    foot_load: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    controlled: bool = False
 
     @property
     def realtime_factor(self) -> float:
@@ -82,11 +135,52 @@ def _tilt_deg(xmat: FloatArray) -> float:
     return math.degrees(math.acos(float(np.clip(xmat[8], -1.0, 1.0))))
 
 
+def _foot_geom_ids(model: mujoco.MjModel, feet: Sequence[Sequence[str]]) -> IntArray:
+    """Foot index of every geom (-1: not a sole), shape (ngeom,)."""
+    out = np.full(model.ngeom, -1, dtype=np.int64)
+    for i, names in enumerate(feet):
+        for name in names:
+            g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            if g < 0:
+                raise SimError(f"foot geom {name!r} not in the model")
+            out[g] = i
+    return out
+
+
+def foot_loads(model: mujoco.MjModel, data: mujoco.MjData, foot_of_geom: IntArray,
+               n_feet: int) -> FloatArray:
+    """Normal contact force on each foot [N], shape (n_feet,)."""
+    out = np.zeros(n_feet)
+    force = np.zeros(6)
+    for i in range(int(data.ncon)):
+        c = data.contact[i]
+        f1, f2 = int(foot_of_geom[c.geom1]), int(foot_of_geom[c.geom2])
+        foot = f1 if f1 >= 0 else f2
+        if foot < 0 or (f1 >= 0 and f2 >= 0):
+            continue
+        mujoco.mj_contactForce(model, data, i, force)
+        out[foot] += abs(float(force[0]))
+    return out
+
+
+def imu_sample(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> ImuSample:
+    """The IMU reading of a body (its orientation, local angular rate, specific force)."""
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, vel, 1)
+    mujoco.mj_rnePostConstraint(model, data)
+    acc = np.zeros(6)
+    mujoco.mj_objectAcceleration(model, data, mujoco.mjtObj.mjOBJ_BODY, body, acc, 1)
+    return ImuSample(np.array(data.xquat[body], dtype=np.float64), vel[:3].copy(),
+                     acc[3:].copy())
+
+
 def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequence[str], *,
          root_pos0: ArrayLike | None = None, root_quat0: ArrayLike | None = None,
          standing_height: float | None = None, tilt_limit_deg: float = 45.0,
          height_fraction: float = 0.5, torso: str = "torso", floor_z: float = 0.0,
-         stop_on_fall: bool = True, progress: Progress | None = None) -> PlaybackResult:
+         stop_on_fall: bool = True, progress: Progress | None = None,
+         controller: StepController | None = None, control_period: float = 0.008,
+         foot_geoms: Sequence[Sequence[str]] = FOOT_GEOM_SETS) -> PlaybackResult:
     """Simulate the position-servoed robot following a joint trajectory.
 
     Args:
@@ -104,12 +198,19 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
         floor_z: floor height [m].
         stop_on_fall: end the simulation at the fall.
         progress: called with the number of trajectory samples done since the last call.
+        controller: corrects the goals every ``control_period`` (see
+            :class:`StepController`); ``None``: the trajectory drives the servos directly,
+            interpolated to every timestep.
+        control_period: the controller's period [s] (a whole number of timesteps, at
+            least one).
+        foot_geoms: per foot (left, right), its sole geoms, for the foot loads.
 
     Returns:
         The :class:`PlaybackResult`.
 
     Raises:
-        SimError: shapes disagree, no free joint, a joint without an actuator, no torso.
+        SimError: shapes disagree, no free joint, a joint without an actuator, no torso,
+            an unknown foot geom, or a controller returning the wrong shape.
     """
     ta = np.asarray(t, dtype=np.float64)
     qa = np.asarray(q, dtype=np.float64)
@@ -137,6 +238,8 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
     xy0 = np.zeros(2) if root_pos0 is None else np.asarray(root_pos0, dtype=np.float64)[:2]
     height_ref = z0 - floor_z if standing_height is None else float(standing_height)
 
+    foot_of_geom = _foot_geom_ids(model, foot_geoms)
+    n_feet = len(foot_geoms)
     data = mujoco.MjData(model)
     a = root.qpos_adr
     data.qpos[a:a + 3] = (xy0[0], xy0[1], z0 + 1e-4)
@@ -152,11 +255,14 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
     ctrl = np.stack([np.interp(step_t, ta, qa[:, j]) for j in range(len(names))], axis=1) \
         if n_steps else np.zeros((0, len(names)))
     sample_step = np.rint((ta - t0) / dt).astype(np.int64)
+    every = max(int(round(control_period / dt)), 1)
+    held = qa[0].copy()
 
     n = ta.shape[0]
     qpos_rec = np.zeros((n, model.nq))
     tilt = np.zeros(n)
     pz = np.zeros(n)
+    loads = np.zeros((n, n_feet))
     fell_at: float | None = None
     reason = ""
     max_tilt = 0.0
@@ -165,7 +271,19 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
     start = time.perf_counter()
     for s in range(n_steps + 1):
         if s > 0:
-            data.ctrl[act] = ctrl[s - 1]
+            if controller is None:
+                data.ctrl[act] = ctrl[s - 1]
+            else:
+                if (s - 1) % every == 0:
+                    imu = imu_sample(model, data, body)
+                    load = foot_loads(model, data, foot_of_geom, n_feet)
+                    out = np.asarray(controller(t0 + (s - 1) * dt, imu, load, ctrl[s - 1]),
+                                     dtype=np.float64)
+                    if out.shape != (len(names),):
+                        raise SimError(f"the controller returned shape {out.shape}, "
+                                       f"expected ({len(names)},)")
+                    held = out
+                data.ctrl[act] = held
             mujoco.mj_step(model, data)
         tilt_now = _tilt_deg(data.xmat[body])
         z_now = float(data.qpos[a + 2]) - floor_z
@@ -180,6 +298,7 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
                           f"{height_ref:.3f} m")
         while k < n and sample_step[k] <= s:
             qpos_rec[k] = data.qpos
+            loads[k] = foot_loads(model, data, foot_of_geom, n_feet)
             tilt[k] = tilt_now
             pz[k] = z_now
             k += 1
@@ -203,7 +322,8 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
                           max_tilt_deg=max_tilt, tracking_rmse_rad=rmse,
                           per_joint_rmse_rad=dict(zip(names, per_joint.tolist(), strict=True)),
                           standing_height=height_ref, sim_time_s=sim_time, wall_time_s=wall,
-                          warnings=warning_counts(data))
+                          warnings=warning_counts(data), foot_load=loads[:k],
+                          controlled=controller is not None)
 
 
 def physics_checks(result: PlaybackResult, duration: float, *,

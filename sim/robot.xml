@@ -8,6 +8,12 @@
   software limits and must equal configs/op3.toml (a test checks). Actuators: position servos
   with kp 21.1 N m/rad and a force range of the XM430-W350 stall torque (4.1 N m at 12 V);
   joint damping, armature and friction loss as identified for the OP3 in MuJoCo Menagerie.
+  Soles and contact: each foot is the two overlapping boxes of MuJoCo Menagerie's
+  robotis_op3/op3.xml (google-deepmind/mujoco_menagerie), 127 x 56 mm ("l_foot", "r_foot")
+  and 114 x 78 mm ("l_foot_wide", "r_foot_wide"), 10 mm thick with the sole face 30.5 mm
+  below the ankle roll axis; contact solref 0.004 (time constant [s], damping ratio 1) as in
+  that model. The sole geoms have priority 1, so their solref and friction apply to
+  foot-floor contacts. See sim/README.md.
 
   Frames: X forward, Y left, Z up. The root body "torso" floats (free joint "root"); its
   origin is the pelvis point, midway between the hip yaw axes, 0.279 m above the soles at
@@ -38,9 +44,13 @@
         </default>
       </default>
       <default class="collision">
-        <geom group="3" mass="0" condim="3" friction="0.8 0.005 0.0001" rgba="0.5 0.6 0.7 0.4"/>
+        <geom group="3" mass="0" condim="3" friction="0.8 0.005 0.0001" solref="0.004 1"
+          rgba="0.5 0.6 0.7 0.4"/>
         <default class="foot">
           <geom type="box" size="0.0635 0.028 0.005" priority="1" friction="1.0 0.005 0.0001"/>
+          <default class="foot_wide">
+            <geom size="0.057 0.039 0.005"/>
+          </default>
         </default>
       </default>
     </default>
@@ -153,12 +163,14 @@
                 <geom class="servo" pos="-0.012 0.019 0.01" size="0.0325 0.0175 0.0225"/>
                 <geom name="r_ankle_block" class="collision" type="box" pos="-0.012 0.019 0.01" size="0.0325 0.0175 0.0225"/>
                 <body name="r_ank_roll_link" pos="-0.0241 0.019 0">
-                  <!-- box 0.127 x 0.056 x 0.02 m -->
+                  <!-- box 0.127 x 0.056 x 0.02 m; soles 127 x 56 and 114 x 78 mm -->
                   <inertial pos="0.024 -0.013 -0.022" mass="0.0693" diaginertia="2.042e-05 9.545e-05 0.0001113"/>
                   <joint name="r_ank_roll" axis="1 0 0" range="-1.414 1.414"/>
                   <geom class="visual" type="box" pos="0.024 -0.013 -0.0255" size="0.0635 0.028 0.005" material="accent"/>
+                  <geom class="visual" type="box" pos="0.024 -0.0125 -0.0255" size="0.057 0.039 0.005" material="accent"/>
                   <geom class="visual" type="box" pos="0.024 0 -0.016" size="0.02 0.018 0.005"/>
                   <geom name="r_foot" class="foot" pos="0.024 -0.013 -0.0255"/>
+                  <geom name="r_foot_wide" class="foot_wide" pos="0.024 -0.0125 -0.0255"/>
                   <site name="r_sole" pos="0.024 -0.013 -0.0305"/>
                   <site name="r_heel" pos="-0.0395 -0.013 -0.0305"/>
                   <site name="r_toe" pos="0.0875 -0.013 -0.0305"/>
@@ -199,8 +211,10 @@
                   <inertial pos="0.024 0.013 -0.022" mass="0.0693" diaginertia="2.042e-05 9.545e-05 0.0001113"/>
                   <joint name="l_ank_roll" axis="1 0 0" range="-1.414 1.414"/>
                   <geom class="visual" type="box" pos="0.024 0.013 -0.0255" size="0.0635 0.028 0.005" material="accent"/>
+                  <geom class="visual" type="box" pos="0.024 0.0125 -0.0255" size="0.057 0.039 0.005" material="accent"/>
                   <geom class="visual" type="box" pos="0.024 0 -0.016" size="0.02 0.018 0.005"/>
                   <geom name="l_foot" class="foot" pos="0.024 0.013 -0.0255"/>
+                  <geom name="l_foot_wide" class="foot_wide" pos="0.024 0.0125 -0.0255"/>
                   <site name="l_sole" pos="0.024 0.013 -0.0305"/>
                   <site name="l_heel" pos="-0.0395 0.013 -0.0305"/>
                   <site name="l_toe" pos="0.0875 0.013 -0.0305"/>

@@ -195,8 +195,8 @@ def check_zmp(replay: Replay, t: ArrayLike, stance: ArrayLike, *,
     zmp = zmp_cart_table(replay.com, ta, floor_z=floor_z)
     dist = np.full(ta.shape[0], np.nan)
     for k in range(ta.shape[0]):
-        corners = [replay.sole_corners[f.geom][k, :, :2] for i, f in enumerate(feet)
-                   if st[k, i]]
+        corners = [replay.sole_corners[g][k, :, :2] for i, f in enumerate(feet)
+                   if st[k, i] for g in f.geoms if g in replay.sole_corners]
         if corners:
             dist[k] = polygon_signed_distance(zmp[k], convex_hull(np.concatenate(corners)))
     supported = ~np.isnan(dist)

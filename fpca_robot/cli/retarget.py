@@ -23,6 +23,12 @@ motion further, by the smallest factor that brings the inverse-dynamics joint to
 (the joint_torque check of 'validate') inside the torque limits, at most x4; if slowing
 cannot meet them the report says so. --periodic is for one-cycle clips (from 'cycles' or
 'demo-data'): the output closes where the cycle wraps, so it repeats without a jump.
+--balance re-plans a walk so the robot can walk it on its own feet (ik implied): footsteps
+from the contacts (stride scaled to what the legs reach, the robot config's [balance]
+table), the centre of mass by ZMP preview control, the pelvis crouched and the torso
+upright, the legs re-solved by IK, at a pace inside the velocity limits; a periodic clip
+is repeated ('cycles' in [balance]) between a still start and stop. A motion without
+double support (a jog) is refused with a message.
 
 examples:
   fpca-robot retarget walk.bvh --robot configs/op3.toml -o walk.npz
@@ -30,6 +36,7 @@ examples:
   fpca-robot retarget run.bvh -o run.npz --time-scale
   fpca-robot retarget walk_000.bvh -o walk.npz --time-scale --smooth --periodic
   fpca-robot retarget walk.bvh -o walk.npz --smooth --torque-scale
+  fpca-robot retarget walk.bvh -o walk.npz --balance --torque-scale
 
 JSON keys: source, method, solver, frames, fps, duration_s, joint_names, convention,
 rest_pose, scale, foot_error_mm {median, max}, limited_samples {joint: n},
@@ -40,7 +47,11 @@ max_abduction_rad, min_distance_m}, smoothing (with --smooth) {within_bound, bou
 sigma_s, peak_before_rad_s2, peak_after_rad_s2}, torque_time_scale (1.0 without
 --torque-scale), torque_scaling (with --torque-scale) {factor, within_limit,
 peak_ratio_before, joint_before, peak_torque_before_nm, peak_ratio_after, joint_after,
-peak_torque_after_nm, limit_nm, max_factor, evaluations, message}, output.
+peak_torque_after_nm, limit_nm, max_factor, evaluations, message}, output; with
+--balance also zmp_margin_mm (least planned ZMP margin inside the support polygon),
+stride_scale, speed_m_per_s and balance {zmp_margin_mm, stride_scale, speed_m_per_s,
+planned_distance_m, footfalls, pace_factor, duration_s, settle_s, heading, foot_error_mm,
+com_error_mm}.
 """
 
 
@@ -59,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         result = retarget(motion, robot, args.method, time_scale=args.time_scale,
                           solver=args.solver, periodic=args.periodic, smooth=args.smooth,
-                          torque_scale=args.torque_scale)
+                          torque_scale=args.torque_scale, balance=args.balance)
         bar.update(1)
         save_trajectory(args.output, result.trajectory)
         bar.update(1)
@@ -86,6 +97,11 @@ def _text(s: dict[str, Any]) -> str:
         f"  max velocity ratio {s['max_velocity_ratio']:.2f} ({s['max_velocity_joint']}) "
         f"requested, {s['output_max_velocity_ratio']:.2f} output",
     ]
+    bal = s.get("balance")
+    if bal:
+        lines.append(f"  balance: {bal['footfalls']} steps, stride x{bal['stride_scale']:.2f}, "
+                     f"{bal['speed_m_per_s']:.3f} m/s over {bal['planned_distance_m']:.2f} m, "
+                     f"ZMP margin {bal['zmp_margin_mm']:.1f} mm")
     smoothing = s.get("smoothing")
     if smoothing:
         lines.append(f"  smoothing: peak acceleration {smoothing['peak_before_rad_s2']:.1f} -> "
@@ -141,5 +157,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--periodic", action="store_true",
                         help="the clip is one gait cycle: close it where it wraps and "
                         "limit and smooth around the wrap")
+    parser.add_argument("--balance", action="store_true",
+                        help="re-plan a walk for balance: footsteps, ZMP preview CoM, "
+                        "crouched pelvis, upright torso, legs by IK (implies --method ik)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.set_defaults(func=run)

@@ -20,9 +20,11 @@ checks (hard ones decide the exit status, soft ones warn):
   foot_skating                      soft  horizontal slip of stance feet per step
   zmp_support, zmp_outside          soft  cart-table ZMP vs the stance feet's soles
   joint_torque                      hard  inverse dynamics vs the config's torque limit
-  physics_upright                   hard  position servos track q(t) on a free robot;
-                                          a fall is torso tilt > 45 deg or the pelvis
-                                          below half the standing height
+  physics_upright                   hard  position servos track q(t) on a free robot
+                                          for the whole motion (a one-cycle trajectory
+                                          repeated to 3 cycles) and a 2 s hold; a fall
+                                          is torso tilt > 45 deg or the pelvis below
+                                          half the standing height
   physics_tracking_rmse, physics_max_tilt  soft
 
 A trajectory without root_pos is replayed above the origin with its lowest sole on the
@@ -34,12 +36,19 @@ examples:
   fpca-robot validate walk.npz --robot configs/op3.toml
   fpca-robot validate walk.npz --json report.json      table on screen, JSON to a file
   fpca-robot validate walk.npz --json - --no-physics   JSON on standard output
+  fpca-robot validate walk.npz --stabilizer            closed-loop torso stabilizer
+  fpca-robot validate walk.npz --stabilizer --perturb 20 --seed 1
 
 JSON keys: robot, trajectory, frames, fps, duration_s, root_source, checks [{name, value,
 threshold, unit, passed, hard, op, detail, per_joint?}], passed, hard_failures, warnings,
 fell_at_s, physics {fell, fell_at_s, fall_reason, max_tilt_deg, tracking_rmse_rad,
 per_joint_rmse_rad, standing_height_m, sim_time_s, wall_time_s, realtime_factor,
-mujoco_warnings} or null, peak_torque_nm, stall_torque_nm, thresholds.
+mujoco_warnings, upright_s, duration_s (motion and hold), motion_s, hold_s, steps
+(footfalls made in physics), distance_m (pelvis travel along the planned heading),
+planned_distance_m, distance_ratio, speed_m_per_s, periodic, cycles, stabilizer} or null,
+peak_torque_nm, stall_torque_nm, thresholds; with --perturb also perturbation {n, seed,
+stabilizer, upright_fraction, runs [{mass_total, friction, gain_min, gain_max, contact,
+upright_s, duration_s, steps, distance_m, fell_at_s}]}.
 """
 
 _RENDER_EPILOG = """\
@@ -85,7 +94,14 @@ def run_validate(args: argparse.Namespace) -> int:
     with tqdm(total=total, desc="validate", unit="frame", disable=None, leave=False,
               file=sys.stderr) as bar:
         report = validate_trajectory(config, traj, physics=not args.no_physics,
-                                     where=str(args.trajectory), progress=bar.update)
+                                     where=str(args.trajectory), progress=bar.update,
+                                     stabilizer=args.stabilizer, hold_s=args.hold)
+        if args.perturb:
+            from fpca_robot.validation.validate import perturbation_report
+
+            report["perturbation"] = perturbation_report(
+                config, traj, args.perturb, seed=args.seed, stabilizer=args.stabilizer,
+                hold_s=args.hold, where=str(args.trajectory))
     text = json.dumps(json_ready(report), indent=2, allow_nan=False)
     if args.json == "-":
         print(text)
@@ -179,6 +195,16 @@ def register(subparsers: Any) -> None:
                    "JSON, on standard output)")
     p.add_argument("--no-physics", action="store_true",
                    help="skip physics playback (kinematic and dynamic checks only)")
+    p.add_argument("--stabilizer", action="store_true",
+                   help="run the closed-loop torso stabilizer (IMU tilt and rate to the "
+                   "stance leg; gains from the robot config's [stabilizer]) in physics")
+    p.add_argument("--hold", type=float, default=2.0, metavar="S",
+                   help="seconds of holding the last pose after the motion (default 2)")
+    p.add_argument("--perturb", type=int, default=0, metavar="N",
+                   help="also play on N perturbed models (mass +-20 %%, friction +-30 %%, "
+                   "servo gain +-20 %%, softer foot contact) and report the fraction that "
+                   "stays up")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations (0)")
     p.set_defaults(func=run_validate)
 
     r = subparsers.add_parser(

@@ -135,7 +135,8 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
              calib: Calibration | None = None, periodic: bool = False,
              smooth: bool = False, clearance: bool = True,
              ground: bool = True, torque_scale: bool = False,
-             torque_max_slowdown: float = MAX_SLOWDOWN) -> RetargetResult:
+             torque_max_slowdown: float = MAX_SLOWDOWN,
+             balance: bool = False) -> RetargetResult:
     """Retarget a human motion onto the robot.
 
     Args:
@@ -162,6 +163,10 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
             inside the config's torque limits; reported as ``torque_time_scale`` and
             ``torque_scaling`` (which says so if the limit cannot be met by slowing).
         torque_max_slowdown: the largest further slow-down torque scaling tries.
+        balance: re-plan the walk so the robot can walk it on its own feet
+            (:mod:`fpca_robot.balance.retarget`: footsteps from the contacts, ZMP preview
+            control, full-body CoM, leg IK, at a pace inside the velocity limits); implies
+            ``method="ik"``, clearance and ground; ``time_scale`` is then the plan's pace.
 
     Returns:
         The trajectory (at the motion's frame rate), the limit report and the foot-path
@@ -177,6 +182,12 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
     if method not in METHODS:
         raise RetargetError(f"unknown retarget method {method!r}; expected one of "
                             f"{', '.join(METHODS)}")
+    if balance:
+        from fpca_robot.balance.retarget import balanced_retarget
+
+        return balanced_retarget(motion, robot, solver=solver, calib=calib,
+                                 periodic=periodic, smooth=smooth, torque_scale=torque_scale,
+                                 torque_max_slowdown=torque_max_slowdown)
     q, calib = map_angles(motion, robot, calib)
     legs = robot_legs(robot, calib)
     targets = foot_targets(motion, calib, legs)

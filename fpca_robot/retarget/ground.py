@@ -40,25 +40,32 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True, eq=False)
 class SoleBoxes:
-    """Each foot's sole box, in its foot body's frame.
+    """Each foot's sole boxes, in its foot body's frame.
+
+    A foot may have several overlapping sole boxes (the OP3's soles are two, a long and a
+    wide one); ``B`` is their number.
 
     Attributes:
-        centre: ``{"l"|"r": box centre relative to the leg's ankle point [m], shape (3,)}``,
+        centre: ``{"l"|"r": box centres relative to the leg's ankle point [m], shape (B, 3)}``,
             in the foot body's axes.
-        rot: ``{"l"|"r": box axes in the foot body, shape (3, 3)}``.
-        half: ``{"l"|"r": half sizes [m], shape (3,)}``.
-        names: ``{"l"|"r": geom name}``.
+        rot: ``{"l"|"r": box axes in the foot body, shape (B, 3, 3)}``.
+        half: ``{"l"|"r": half sizes [m], shape (B, 3)}``.
+        names: ``{"l"|"r": geom names, B of them}``.
     """
 
     centre: dict[str, FloatArray]
     rot: dict[str, FloatArray]
     half: dict[str, FloatArray]
-    names: dict[str, str]
+    names: dict[str, tuple[str, ...]]
+
+
+SOLE_TOLERANCE = 1e-3
+"""Boxes whose sole face lies within this of the lowest one [m] are all sole boxes."""
 
 
 def sole_boxes(model: mujoco.MjModel, foot_bodies: dict[str, str],
                ankle_local: dict[str, FloatArray]) -> SoleBoxes:
-    """Find each foot body's colliding box geom (the sole).
+    """Find each foot body's colliding box geoms whose bottom faces form the sole.
 
     Args:
         model: the robot's fixed-base model.
@@ -78,13 +85,22 @@ def sole_boxes(model: mujoco.MjModel, foot_bodies: dict[str, str],
         if not boxes:
             raise RetargetError(f"foot body {body_name!r} has no colliding box geom (the "
                                 "sole); the root height needs one")
-        g = min(boxes, key=lambda i: float(model.geom_pos[i][2]))
-        r = np.empty(9)
-        mujoco.mju_quat2Mat(r, model.geom_quat[g])
-        centre[side] = np.asarray(model.geom_pos[g], dtype=np.float64) - ankle_local[side]
-        rot[side] = r.reshape(3, 3)
-        half[side] = np.asarray(model.geom_size[g], dtype=np.float64)
-        names[side] = model.geom(g).name or f"geom {g}"
+        mats = []
+        for g in boxes:
+            r = np.empty(9)
+            mujoco.mju_quat2Mat(r, model.geom_quat[g])
+            mats.append(r.reshape(3, 3))
+        # lowest point of each box along the foot's -Z, from its centre and turned half sizes
+        bottom = [float(model.geom_pos[g][2]) - float(np.abs(m[2]) @ model.geom_size[g])
+                  for g, m in zip(boxes, mats, strict=True)]
+        low = min(bottom)
+        keep = [i for i, b in enumerate(bottom) if b <= low + SOLE_TOLERANCE]
+        centre[side] = np.array([np.asarray(model.geom_pos[boxes[i]], dtype=np.float64)
+                                 - ankle_local[side] for i in keep])
+        rot[side] = np.array([mats[i] for i in keep])
+        half[side] = np.array([np.asarray(model.geom_size[boxes[i]], dtype=np.float64)
+                               for i in keep])
+        names[side] = tuple(model.geom(boxes[i]).name or f"geom {boxes[i]}" for i in keep)
     return SoleBoxes(centre, rot, half, names)
 
 
@@ -92,7 +108,9 @@ _SOLE_SIGNS = np.array([[sx, sy, -1.0] for sx in (1.0, -1.0) for sy in (1.0, -1.
 
 
 def sole_corners(legs: RobotLegs, soles: SoleBoxes, q: FloatArray) -> FloatArray:
-    """Corners of both sole faces in the torso frame [m], shape (T, 8, 3).
+    """Corners of every sole face of both feet in the torso frame [m], shape (T, 4 B, 3).
+
+    The left foot's ``4 B_l`` corners come first, then the right foot's.
 
     Args:
         legs: the robot's legs.
@@ -103,7 +121,9 @@ def sole_corners(legs: RobotLegs, soles: SoleBoxes, q: FloatArray) -> FloatArray
     for side in "lr":
         leg = legs.legs[side]
         ankle, rot = legs_fk(leg, q[:, list(leg.columns)])
-        local = soles.centre[side] + (_SOLE_SIGNS * soles.half[side]) @ soles.rot[side].T
+        signed = _SOLE_SIGNS[None, :, :] * soles.half[side][:, None, :]
+        local = (soles.centre[side][:, None, :]
+                 + np.einsum("bij,bkj->bki", soles.rot[side], signed)).reshape(-1, 3)
         out.append(ankle[:, None, :] + np.einsum("tab,kb->tka", rot, local))
     return np.concatenate(out, axis=1)
 

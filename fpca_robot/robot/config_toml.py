@@ -39,7 +39,8 @@ CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 PACKAGE_SCHEME = "package://"
 """Prefix of a file shipped inside an installed package: ``package://sim/robot.xml``."""
 
-_TOP_KEYS = {"robot", "limits", "bus", "servo_models", "joints", "standing_pose", "map"}
+_TOP_KEYS = {"robot", "limits", "bus", "servo_models", "joints", "standing_pose", "map",
+             "balance", "stabilizer"}
 _JOINT_KEYS = {"id", "model", "axis", "direction", "offset_rad", "min_rad", "max_rad",
                "max_velocity_rad_s", "max_torque_nm"}
 _JOINT_REQUIRED = {"id", "model", "axis", "min_rad", "max_rad"}
@@ -239,6 +240,9 @@ def parse_robot_file(path: Path, *, require_mjcf: bool = True) -> RobotConfig:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
     top = _Table(path, "top level", doc, _TOP_KEYS, {"robot", "joints"})
+    from fpca_robot.balance.config import parse_balance_tables
+
+    parse_balance_tables(path, doc)  # read when needed; checked here so errors show early
     robot = _Table(path, "robot", doc["robot"], {"name", "description", "mjcf", "scene"},
                    {"name", "mjcf"})
     files: dict[str, Path | None] = {"mjcf": None, "scene": None}

@@ -166,6 +166,8 @@ class Prepared:
         root_quat: root orientation wxyz, shape (T, 4).
         root_source: ``"trajectory"`` or ``"floor-fit"``.
         fps: the trajectory's sample rate [1/s].
+        goals: the servo goals [rad] in config order, shape (T, J) (``q`` plus the
+            trajectory's ``goal_offset``, if any): what physics playback drives.
     """
 
     model: Any
@@ -177,6 +179,7 @@ class Prepared:
     root_quat: FloatArray
     root_source: str
     fps: float
+    goals: FloatArray | None = None
 
 
 def _reorder(config: RobotConfig, traj: Trajectory, where: str) -> FloatArray:
@@ -214,5 +217,7 @@ def prepare(config: RobotConfig, traj: Trajectory, *,
                                                         root_quat=traj.root_quat)
         source = "floor-fit"
     qpos = kinematics.trajectory_qpos(model, q, names, root_pos, root_quat)
+    goals = q if traj.goal_offset is None else q + _reorder(
+        config, Trajectory(traj.t, traj.goal_offset, traj.joint_names, traj.fps), where)
     return Prepared(model, names, np.asarray(traj.t, dtype=np.float64), q, qpos, root_pos,
-                    root_quat, source, float(traj.fps))
+                    root_quat, source, float(traj.fps), goals)

@@ -115,6 +115,10 @@ class Trajectory:
         fps: sample rate [1/s].
         root_pos: torso position [m] in a Z-up world, shape (T, 3), or ``None``.
         root_quat: torso orientation, unit quaternions ``wxyz``, shape (T, 4), or ``None``.
+        goal_offset: what to add to ``q`` for the servo goals [rad], shape (T, J), or
+            ``None``: a feed-forward for the servos' compliance under load (``q`` is the
+            pose the robot should take, ``q + goal_offset`` what loaded position servos
+            must be asked for to take it; see :mod:`fpca_robot.balance.compliance`).
     """
 
     t: FloatArray
@@ -123,18 +127,25 @@ class Trajectory:
     fps: float
     root_pos: FloatArray | None = None
     root_quat: FloatArray | None = None
+    goal_offset: FloatArray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "t", np.asarray(self.t, dtype=np.float64))
         object.__setattr__(self, "q", np.asarray(self.q, dtype=np.float64))
         object.__setattr__(self, "joint_names", tuple(str(x) for x in self.joint_names))
         object.__setattr__(self, "fps", float(self.fps))
-        for name in ("root_pos", "root_quat"):
+        for name in ("root_pos", "root_quat", "goal_offset"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.asarray(value, dtype=np.float64))
         _check("<trajectory>", self.t, self.q, self.joint_names, self.fps, self.root_pos,
                self.root_quat)
+        _check_offset("<trajectory>", self.goal_offset, self.q.shape)
+
+    @property
+    def goals(self) -> FloatArray:
+        """The servo goals [rad], shape (T, J): ``q`` plus ``goal_offset`` if any."""
+        return self.q if self.goal_offset is None else self.q + self.goal_offset
 
     @classmethod
     def from_samples(cls, q: FloatArray, joint_names: tuple[str, ...] | list[str], fps: float,
@@ -188,6 +199,17 @@ class Trajectory:
                                   f"{list(expected)}")
 
 
+def _check_offset(where: str, offset: FloatArray | None, shape: tuple[int, ...]) -> None:
+    if offset is None:
+        return
+    if offset.shape != shape:
+        raise TrajectoryFileError(f"{where}: field 'goal_offset' has shape {offset.shape}, "
+                                  f"expected {shape} like 'q'")
+    if not np.all(np.isfinite(offset)):
+        raise TrajectoryFileError(f"{where}: field 'goal_offset' has NaN or infinity at "
+                                  f"sample {_first_bad_row(offset)}")
+
+
 def save_trajectory(path: str | os.PathLike[str], traj: Trajectory) -> None:
     """Write ``traj`` to ``path`` (``.npz``) atomically: no partial file on failure."""
     arrays: dict[str, Any] = {
@@ -200,6 +222,8 @@ def save_trajectory(path: str | os.PathLike[str], traj: Trajectory) -> None:
         arrays["root_pos"] = traj.root_pos
     if traj.root_quat is not None:
         arrays["root_quat"] = traj.root_quat
+    if traj.goal_offset is not None:
+        arrays["goal_offset"] = traj.goal_offset
     save_npz_atomic(path, **arrays)
 
 
@@ -252,9 +276,12 @@ def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
                 else None
             root_quat = _float_field(where, data, "root_quat") if "root_quat" in data.files \
                 else None
+            offset = _float_field(where, data, "goal_offset") \
+                if "goal_offset" in data.files else None
         except ValueError as exc:
             if isinstance(exc, TrajectoryFileError):
                 raise
             raise TrajectoryFileError(f"{where}: unreadable field ({exc})") from None
     _check(where, t, q, names, fps, root_pos, root_quat)
-    return Trajectory(t, q, names, fps, root_pos, root_quat)
+    _check_offset(where, offset, q.shape)
+    return Trajectory(t, q, names, fps, root_pos, root_quat, offset)

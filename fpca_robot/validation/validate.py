@@ -27,11 +27,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fpca_robot.errors import ConfigError
 from fpca_robot.robot.config import RobotConfig
-from fpca_robot.robot.scene import prepare
+from fpca_robot.robot.scene import Prepared, prepare
 from fpca_robot.robot.trajectory import Trajectory
+from fpca_robot.validation.walk import HOLD_S, MIN_CYCLES
 
-__all__ = ["Thresholds", "format_report", "validate_trajectory"]
+__all__ = ["Thresholds", "format_report", "perturbation_report", "validate_trajectory"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
@@ -80,7 +82,9 @@ def _acceleration_limits(config: RobotConfig, model: Any) -> FloatArray:
 
 def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool = True,
                         thresholds: Thresholds | None = None, where: str = "<trajectory>",
-                        progress: Progress | None = None) -> dict[str, Any]:
+                        progress: Progress | None = None, stabilizer: bool = False,
+                        hold_s: float = HOLD_S, min_cycles: int = MIN_CYCLES
+                        ) -> dict[str, Any]:
     """Run every check of a trajectory on the robot.
 
     Args:
@@ -89,21 +93,26 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
         physics: also run physics playback.
         thresholds: thresholds not given by the config.
         where: how messages name the trajectory (its file).
-        progress: called with frames done (kinematics, then physics: 2T in all, or T).
+        progress: called with frames done (kinematics, then physics).
+        stabilizer: run the closed-loop torso stabilizer
+            (:class:`~fpca_robot.balance.stabilizer.Stabilizer`, the config's
+            ``[stabilizer]`` gains) in the physics playback.
+        hold_s: seconds of holding the last pose after the motion in physics.
+        min_cycles: a periodic trajectory (one cycle) is played this many times.
 
     Returns:
         The report: ``checks`` (list of ``{name, value, threshold, unit, passed, hard, op,
         detail}``), ``passed`` (every hard check passed), ``hard_failures``, ``warnings``
         (soft checks that failed), ``fell_at_s`` (``None`` if upright or no physics),
-        ``physics`` (playback figures or ``None``), ``peak_torque_nm`` and
+        ``physics`` (playback figures, :func:`~fpca_robot.validation.walk.walk_figures`
+        included, or ``None``), ``peak_torque_nm`` and
         ``stall_torque_nm`` per joint, ``unsupported_root_wrench`` (the largest root force
         [N] and moment [N m] that floor forces inside the stance soles' friction cones
         could not supply), ``root_source``, ``frames``, ``fps``, ``duration_s``,
         ``robot``, ``thresholds``.
     """
     from fpca_robot.validation.stance import foot_stance
-    from sim import checks, kinematics, playback, support, torques
-    from sim import model as sim_model
+    from sim import checks, kinematics, support, torques
 
     th = thresholds or Thresholds()
     prep = prepare(config, traj, where=where)
@@ -128,22 +137,11 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
     phys: dict[str, Any] | None = None
     fell_at: float | None = None
     if physics:
-        standing = sim_model.pelvis_height_on_floor(model, config.standing_dict())
-        result = playback.play(model, t, q, names, root_pos0=prep.root_pos[0],
-                               root_quat0=prep.root_quat[0], standing_height=standing,
-                               tilt_limit_deg=th.fall_tilt_deg,
-                               height_fraction=th.fall_height_fraction, progress=progress)
-        results += playback.physics_checks(result, float(t[-1] - t[0]),
-                                           rmse_threshold_rad=th.tracking_rmse_rad,
-                                           tilt_threshold_deg=th.tilt_warn_deg)
-        fell_at = result.fell_at_s
-        phys = {"fell": result.fell, "fell_at_s": result.fell_at_s,
-                "fall_reason": result.fall_reason, "max_tilt_deg": result.max_tilt_deg,
-                "tracking_rmse_rad": result.tracking_rmse_rad,
-                "per_joint_rmse_rad": result.per_joint_rmse_rad,
-                "standing_height_m": result.standing_height,
-                "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
-                "realtime_factor": result.realtime_factor, "mujoco_warnings": result.warnings}
+        phys, physics_results = _physics(config, prep, th, stabilizer=stabilizer,
+                                         hold_s=hold_s, min_cycles=min_cycles,
+                                         progress=progress)
+        results += physics_results
+        fell_at = phys["fell_at_s"]
     hard_fail = [c.name for c in results if c.hard and not c.passed]
     return {
         "robot": config.name,
@@ -165,6 +163,83 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
             "max_moment_nm": float(terms.residual_moment.max(initial=0.0))},
         "thresholds": asdict(th),
     }
+
+
+def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer: bool,
+             hold_s: float, min_cycles: int, progress: Progress | None = None,
+             model: Any = None) -> tuple[dict[str, Any], list[Any]]:
+    """Physics playback of the whole motion (cycles repeated, then a hold)."""
+    import mujoco
+
+    from fpca_robot.validation.walk import playback_samples, walk_figures
+    from sim import model as sim_model
+    from sim import playback
+
+    model = prep.model if model is None else model
+    goals = prep.q if prep.goals is None else prep.goals
+    samples = playback_samples(prep.t, goals, prep.root_pos, prep.root_quat,
+                               hold_s=hold_s, min_cycles=min_cycles)
+    standing = sim_model.pelvis_height_on_floor(model, config.standing_dict())
+    controller = None
+    period = config.bus.period_s
+    if stabilizer:
+        from fpca_robot.balance import Stabilizer, stabilizer_gains
+
+        gains = stabilizer_gains(config)
+        controller = Stabilizer(config, gains)
+        period = 1.0 / gains.control_hz
+    result = playback.play(model, samples.t, samples.q, prep.joint_names,
+                           root_pos0=prep.root_pos[0], root_quat0=prep.root_quat[0],
+                           standing_height=standing, tilt_limit_deg=th.fall_tilt_deg,
+                           height_fraction=th.fall_height_fraction, progress=progress,
+                           controller=controller, control_period=period)
+    duration = float(samples.t[-1] - samples.t[0])
+    checks = playback.physics_checks(result, duration,
+                                     rmse_threshold_rad=th.tracking_rmse_rad,
+                                     tilt_threshold_deg=th.tilt_warn_deg)
+    weight = float(mujoco.mj_getTotalmass(model)) * float(-model.opt.gravity[2])
+    phys = {"fell": result.fell, "fell_at_s": result.fell_at_s,
+            "fall_reason": result.fall_reason, "max_tilt_deg": result.max_tilt_deg,
+            "tracking_rmse_rad": result.tracking_rmse_rad,
+            "per_joint_rmse_rad": result.per_joint_rmse_rad,
+            "standing_height_m": result.standing_height,
+            "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
+            "realtime_factor": result.realtime_factor, "mujoco_warnings": result.warnings,
+            **walk_figures(result, samples, weight_n=weight, stabilizer=stabilizer)}
+    return phys, checks
+
+
+def perturbation_report(config: RobotConfig, traj: Trajectory, n: int, *, seed: int = 0,
+                        stabilizer: bool = False, hold_s: float = HOLD_S,
+                        min_cycles: int = MIN_CYCLES, thresholds: Thresholds | None = None,
+                        where: str = "<trajectory>") -> dict[str, Any]:
+    """Physics playback on ``n`` perturbed models; the fraction that stays up.
+
+    Each model has its masses (+-20 % per body), friction (+-30 %), servo gains (+-20 %
+    per actuator) and foot contact stiffness (time constant up to x2) varied
+    (:func:`~fpca_robot.validation.walk.perturbed_model`), drawn from ``seed``.
+
+    Returns:
+        ``{"n", "seed", "stabilizer", "upright_fraction", "runs": [{perturbation...,
+        "upright_s", "duration_s", "steps", "distance_m", "fell_at_s"}, ...]}``.
+    """
+    from fpca_robot.validation.walk import perturbed_model
+
+    if n < 1:
+        raise ConfigError(f"--perturb: {n} models; expected at least 1")
+    th = thresholds or Thresholds()
+    prep = prepare(config, traj, where=where)
+    rng = np.random.default_rng(seed)
+    runs = []
+    for _ in range(n):
+        model, params = perturbed_model(prep.model, rng)
+        phys, _ = _physics(config, prep, th, stabilizer=stabilizer, hold_s=hold_s,
+                           min_cycles=min_cycles, model=model)
+        runs.append({**params, **{k: phys[k] for k in ("upright_s", "duration_s", "steps",
+                                                        "distance_m", "fell_at_s")}})
+    up = sum(1 for r in runs if r["fell_at_s"] is None)
+    return {"n": n, "seed": seed, "stabilizer": stabilizer, "upright_fraction": up / n,
+            "runs": runs}
 
 
 def _num(x: float) -> str:
@@ -192,6 +267,16 @@ def format_report(report: dict[str, Any]) -> str:
     if phys is not None:
         lines.append(f"physics: {phys['sim_time_s']:.2f} s simulated in "
                      f"{phys['wall_time_s']:.2f} s ({phys['realtime_factor']:.0f}x real time)")
+        if "steps" in phys:
+            lines.append(f"  {'stabilizer on' if phys['stabilizer'] else 'open loop'}: "
+                         f"upright {phys['upright_s']:.2f} of {phys['duration_s']:.2f} s "
+                         f"({phys['cycles']} cycle(s) and a {phys['hold_s']:g} s hold), "
+                         f"{phys['steps']} steps, {phys['distance_m']:.3f} of "
+                         f"{phys['planned_distance_m']:.3f} m planned")
+    pert = report.get("perturbation")
+    if pert:
+        lines.append(f"perturbed models: {100 * pert['upright_fraction']:.0f} % of "
+                     f"{pert['n']} stay up (seed {pert['seed']})")
     verdict = "PASSED" if report["passed"] else \
         f"FAILED ({', '.join(report['hard_failures'])})"
     warn = f"; warnings: {', '.join(report['warnings'])}" if report["warnings"] else ""

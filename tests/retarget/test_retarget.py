@@ -81,11 +81,14 @@ def test_full_clip_ik(mocap_dir: Path, robot: RobotConfig, clip: str) -> None:
 def test_ik_follows_the_feet_on_a_bandai_walk(walk: Motion, robot: RobotConfig) -> None:
     slow = retarget(walk, robot, "ik", time_scale=True)
     err = slow.foot_error_mm()
-    assert err["median"] < 5.0
+    assert err["median"] < 8.0  # feet spread apart for the OP3's 78 mm wide soles
     assert slow.report.time_scale > 1.0
     assert sum(slow.report.velocity_limited.values()) == 0
+    # the clearance moves the feet apart on purpose; unmoved, IK follows them closer than
+    # the joint map does
+    free = retarget(walk, robot, "ik", time_scale=True, clearance=False)
     mapped = retarget(walk, robot, "map", time_scale=True)
-    assert err["median"] < mapped.foot_error_mm()["median"]
+    assert free.foot_error_mm()["median"] < mapped.foot_error_mm()["median"]
 
 
 def test_batch_and_mink_solvers_agree(walk: Motion, robot: RobotConfig) -> None:

@@ -69,7 +69,7 @@ def _lowest_sole(scene: mujoco.MjModel, traj: Trajectory) -> np.ndarray:
     for row in qpos:
         data.qpos[:] = row
         mujoco.mj_kinematics(scene, data)
-        out.append(min(sim_model.geom_bottom_z(scene, data, g) for g in sim_model.FOOT_GEOMS))
+        out.append(min(sim_model.geom_bottom_z(scene, data, g) for g in sim_model.SOLE_GEOMS))
     return np.array(out)
 
 
@@ -170,7 +170,7 @@ def test_ankles_apart_on_a_bandai_walk(scene: mujoco.MjModel, robot: RobotConfig
     walk = read_bvh(bandai_dir / "dataset-2_walk_normal_001.bvh")
     clear = retarget(walk, robot, "ik", time_scale=True)
     assert _self_collision(scene, clear.trajectory).value == 0.0
-    assert clear.foot_error_mm()["median"] < 5.0
+    assert clear.foot_error_mm()["median"] < 8.0  # feet spread apart for the OP3's 78 mm wide soles
     raw = retarget(walk, robot, "ik", time_scale=True, clearance=False)
     col = _self_collision(scene, raw.trajectory)
     assert col.value > 1.0 and ("ankle" in col.detail or "foot" in col.detail)

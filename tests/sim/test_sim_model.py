@@ -100,6 +100,19 @@ def test_zero_pose_geometry(scene: mujoco.MjModel) -> None:
     assert top == pytest.approx(0.51, abs=0.02)
 
 
+def test_soles_and_contacts_are_the_menagerie_op3s(scene: mujoco.MjModel) -> None:
+    """Two sole boxes per foot, 127 x 56 and 114 x 78 mm, contact solref 0.004."""
+    for side in "lr":
+        long_box, wide_box = scene.geom(f"{side}_foot"), scene.geom(f"{side}_foot_wide")
+        assert 2000 * long_box.size[:2] == pytest.approx([127.0, 56.0])
+        assert 2000 * wide_box.size[:2] == pytest.approx([114.0, 78.0])
+        for g in (long_box, wide_box):
+            assert g.solref[0] == pytest.approx(0.004)
+            assert g.priority[0] > scene.geom("floor").priority[0]
+        bottoms = {long_box.pos[2] - long_box.size[2], wide_box.pos[2] - wide_box.size[2]}
+        assert max(bottoms) - min(bottoms) < 1e-9
+
+
 @pytest.mark.parametrize("joint, angle, site, axis, direction", [
     ("r_hip_pitch", 0.3, "r_sole", 0, +1),    # positive = flexion: foot forward
     ("l_hip_pitch", -0.3, "l_sole", 0, +1),   # mirrored raw sign
@@ -132,8 +145,8 @@ def test_knee_flexion_signs_match_the_limits(scene: mujoco.MjModel) -> None:
 def test_feet_touch_the_floor_in_the_standing_pose(op3: RobotConfig,
                                                    scene: mujoco.MjModel) -> None:
     data = _stand(scene, op3)
-    assert _contact_pairs(scene, data) == {("floor", "l_foot"), ("floor", "r_foot")}
-    for geom in sm.FOOT_GEOMS:
+    assert _contact_pairs(scene, data) == {("floor", g) for g in sm.SOLE_GEOMS}
+    for geom in sm.SOLE_GEOMS:
         assert sm.geom_bottom_z(scene, data, geom) == pytest.approx(0.0, abs=1e-9)
     dist = [c.dist for c in data.contact[:data.ncon]]
     assert max(abs(d) for d in dist) < 1e-6

@@ -1,0 +1,307 @@
+"""Balance-aware walk planning: feet, ZMP reference, CoM path and legs for a given pace.
+
+From a :class:`~fpca_robot.balance.footsteps.SupportSchedule`:
+
+1. **Feet.** A stance foot is flat on the floor at its footstep, still; a swing foot
+   leaves flat, moves to the next footstep by a minimum-jerk profile (starting after the
+   first and ending before the last twentieth of the swing, so it neither scuffs nor
+   slides),
+   lifted by ``lift`` at mid-swing (``sin^2`` profile), and lands flat. Feet face the
+   heading.
+2. **ZMP reference.** In single support, fore and aft where the CoM stands with the
+   pelvis over the stance ankle (so the legs reach as far forward as back), and
+   ``zmp_margin`` inside the sole's inner edge; in double support it moves between the two by a
+   smoothstep (from and to the feet's midpoint at the start and the end).
+3. **CoM.** ZMP preview control on the cart-table model
+   (:mod:`~fpca_robot.balance.preview`) at the crouched CoM height.
+4. **Pelvis and legs.** The torso is upright, facing the heading, at the crouched height;
+   its horizontal position is iterated so that the *full-body* CoM of the MuJoCo model
+   (arms and swing leg included) lies on the planned CoM: each pass solves both legs by
+   the batched IK (:func:`~fpca_robot.retarget.legs.solve_legs`), computes the model's
+   CoM and moves the pelvis by the difference.
+
+Arms and head keep the source trajectory's angles (its style), resampled to the pace.
+
+Units: positions [m], angles [rad], times [s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca_robot.balance.compliance import compliance_offsets
+from fpca_robot.balance.footsteps import SIDES, SupportSchedule
+from fpca_robot.balance.preview import preview_com, preview_gains
+from fpca_robot.retarget.ground import SoleBoxes
+from fpca_robot.retarget.ik import RobotLegs
+from fpca_robot.retarget.legs import legs_fk, solve_legs
+
+__all__ = ["FootPlan", "Plan", "feet_plan", "plan_walk", "zmp_reference"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class FootPlan:
+    """Both feet over the plan's samples.
+
+    Attributes:
+        t: sample times [s], shape (N,).
+        u: ankle point along the heading [m], ``{"l"|"r": (N,)}``.
+        v: across it [m], ``{"l"|"r": (N,)}``.
+        lift: sole height above the floor [m], ``{"l"|"r": (N,)}``.
+        stance: stance flags (left, right), shape (N, 2).
+    """
+
+    t: FloatArray
+    u: dict[str, FloatArray]
+    v: dict[str, FloatArray]
+    lift: dict[str, FloatArray]
+    stance: BoolArray
+
+
+def _min_jerk(s: FloatArray) -> FloatArray:
+    s = np.clip(s, 0.0, 1.0)
+    return np.asarray(s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s), dtype=np.float64)
+
+
+def feet_plan(schedule: SupportSchedule, fps: float, lift: float) -> FootPlan:
+    """Foot positions and stance flags at ``fps`` over the schedule."""
+    n = int(np.floor(schedule.duration * fps + 1e-9)) + 1
+    t = np.arange(n) / fps
+    u, v, z = {}, {}, {}
+    stance = np.zeros((n, 2), dtype=bool)
+    for i, side in enumerate(SIDES):
+        steps = schedule.steps[side]
+        us, vs, zs = np.zeros(n), np.zeros(n), np.zeros(n)
+        for k, step in enumerate(steps):
+            on = (t >= step.t_on - 1e-9) & (t <= step.t_off + 1e-9)
+            us[on], vs[on] = step.u, step.v
+            stance[on, i] = True
+            if k + 1 < len(steps):
+                nxt = steps[k + 1]
+                sw = (t > step.t_off + 1e-9) & (t < nxt.t_on - 1e-9)
+                tau = (t[sw] - step.t_off) / max(nxt.t_on - step.t_off, 1e-9)
+                s = _min_jerk((tau - 0.05) / 0.9)
+                us[sw] = step.u + s * (nxt.u - step.u)
+                vs[sw] = step.v + s * (nxt.v - step.v)
+                zs[sw] = lift * np.sin(np.pi * tau) ** 2
+        u[side], v[side], z[side] = us, vs, zs
+    return FootPlan(t, u, v, z, stance)
+
+
+def _smoothstep(s: FloatArray) -> FloatArray:
+    s = np.clip(s, 0.0, 1.0)
+    return np.asarray(s * s * (3.0 - 2.0 * s), dtype=np.float64)
+
+
+def sole_extent(soles: SoleBoxes) -> dict[str, tuple[float, float]]:
+    """Per foot ``(sole centre fore-aft, inner edge lateral)`` from the ankle point [m]."""
+    out = {}
+    for side in SIDES:
+        c, h = soles.centre[side], soles.half[side]
+        x = float(np.mean(c[:, 0]))
+        inner = float((c[:, 1] - h[:, 1]).min()) if side == "l" else \
+            float((c[:, 1] + h[:, 1]).max())
+        out[side] = (x, inner)
+    return out
+
+
+def left_share(stance: BoolArray) -> FloatArray:
+    """The left foot's share of the support per sample, shape (N,), in [0, 1].
+
+    1 in left single support, 0 in right; in double support it moves between its values
+    before and after by a smoothstep (from and to 0.5 at the start and the end).
+    """
+    st = stance
+    w = np.full(st.shape[0], 0.5)
+    single_l = st[:, 0] & ~st[:, 1]
+    single_r = st[:, 1] & ~st[:, 0]
+    w[single_l], w[single_r] = 1.0, 0.0
+    both = st[:, 0] & st[:, 1]
+    padded = np.concatenate([[False], both, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        before = w[a - 1] if a > 0 else 0.5
+        after = w[b] if b < st.shape[0] else 0.5
+        s = _smoothstep((np.arange(a, b) - a + 0.5) / max(b - a, 1))
+        w[a:b] = before + (after - before) * s
+    return w
+
+
+def zmp_points(soles: SoleBoxes, margin: float,
+               forward: float | None = None) -> dict[str, FloatArray]:
+    """Each foot's single-support ZMP point from its ankle, ``(fore-aft, lateral)`` [m]."""
+    ext = sole_extent(soles)
+    out = {}
+    for side in SIDES:
+        x, inner = ext[side]
+        if forward is not None:
+            c, h = soles.centre[side], soles.half[side]
+            heel = float((c[:, 0] - h[:, 0]).min()) + margin
+            toe = float((c[:, 0] + h[:, 0]).max()) - margin
+            x = min(max(forward, heel), toe)
+        out[side] = np.array([x, inner + (margin if side == "l" else -margin)])
+    return out
+
+
+def zmp_reference(feet: FootPlan, soles: SoleBoxes, margin: float,
+                  forward: float | None = None) -> FloatArray:
+    """ZMP reference in heading coordinates ``(u, v)`` [m], shape (N, 2).
+
+    Args:
+        feet: the feet.
+        soles: the sole boxes.
+        margin: lateral margin inside the sole's inner edge [m].
+        forward: fore-aft point of the single-support reference from the ankle [m],
+            kept ``margin`` inside the sole's heel and toe; default the sole's centre.
+    """
+    local = zmp_points(soles, margin, forward)
+    pts = {s: np.stack([feet.u[s] + local[s][0], feet.v[s] + local[s][1]], axis=1)
+           for s in SIDES}
+    w = left_share(feet.stance)
+    # in double support the midpoint is between the feet's own points
+    return np.asarray(w[:, None] * pts["l"] + (1.0 - w[:, None]) * pts["r"], dtype=np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned walk at one pace.
+
+    Attributes:
+        t: sample times [s], shape (N,).
+        q: joint angles [rad], shape (N, J) in config order.
+        root_pos: pelvis position [m], shape (N, 3).
+        root_quat: torso orientation ``wxyz`` (upright, facing the heading), shape (N, 4).
+        com: the model's full-body CoM [m], shape (N, 3).
+        com_plan: the preview controller's CoM [m], shape (N, 2).
+        zmp_ref: ZMP reference in the world [m], shape (N, 2).
+        stance: stance flags (left, right), shape (N, 2).
+        foot_error_m: largest ankle-point error of the leg IK [m].
+        com_error_m: largest horizontal distance between the model's and the planned CoM
+            after the last pass [m].
+        ankle_world: ankle points in the world [m], ``{"l"|"r": (N, 3)}``.
+        reach: largest hip-to-ankle distance over the leg's length at the zero pose.
+        q_goal: the servo goals [rad], shape (N, J): ``q`` plus the compliance offsets
+            (:mod:`~fpca_robot.balance.compliance`), or ``q`` without them.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    root_pos: FloatArray
+    root_quat: FloatArray
+    com: FloatArray
+    com_plan: FloatArray
+    zmp_ref: FloatArray
+    stance: BoolArray
+    foot_error_m: float
+    com_error_m: float
+    ankle_world: dict[str, FloatArray]
+    reach: float = 0.0
+    q_goal: FloatArray | None = None
+
+
+def _torso_com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray,
+               adr: NDArray[np.int64], torso: int) -> FloatArray:
+    """Full-body CoM in the torso frame per frame [m], shape (N, 3)."""
+    out = np.zeros((q.shape[0], 3))
+    for k in range(q.shape[0]):
+        data.qpos[adr] = q[k]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        rot = data.xmat[torso].reshape(3, 3)
+        out[k] = rot.T @ (data.subtree_com[torso] - data.xpos[torso])
+    return out
+
+
+def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
+              q_style: FloatArray, q_start: FloatArray, *, fps: float, lift: float,
+              margin: float, pelvis_z: float, ankle_z: float, preview_s: float,
+              iterations: int, compliance: bool = True) -> Plan:
+    """Plan the walk: feet, ZMP reference, preview-controlled CoM, pelvis and legs.
+
+    Args:
+        schedule: the footsteps.
+        legs: the robot's legs (fixed-base model).
+        soles: the sole boxes.
+        q_style: the source angles on the plan's samples [rad], shape (N, J); arms and
+            head are kept, the legs' start the IK where ``q_start`` is not used.
+        q_start: a crouched pose to start the leg IK from [rad], shape (J,).
+        fps: plan sample rate [1/s].
+        lift: swing lift [m].
+        margin: ZMP reference margin inside the sole's inner edge [m].
+        pelvis_z: pelvis height [m].
+        ankle_z: ankle point height above the floor with the foot flat [m].
+        preview_s: preview horizon [s].
+        iterations: CoM passes.
+        compliance: add the servo compliance offsets to the goals.
+    """
+    feet = feet_plan(schedule, fps, lift)
+    n = feet.t.shape[0]
+    h = schedule.heading
+    yaw = float(np.arctan2(h[1], h[0]))
+    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
+                    [0.0, 0.0, 1.0]])
+    quat = np.tile([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)], (n, 1))
+    ankle_w = {}
+    for side in SIDES:
+        xy = schedule.to_world(feet.u[side], feet.v[side])
+        ankle_w[side] = np.column_stack([xy, ankle_z + feet.lift[side]])
+    model = legs.model
+    data = mujoco.MjData(model)
+    adr = np.array([int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                              j)]) for j in legs.joint_names])
+    torso = int(model.body_parentid[model.jnt_bodyid[mujoco.mj_name2id(
+        model, mujoco.mjtObj.mjOBJ_JOINT, legs.joint_names[legs.legs["l"].columns[0]])]])
+    q = np.array(q_style, dtype=np.float64)
+    leg_cols = {s: list(legs.legs[s].columns) for s in SIDES}
+    for s in SIDES:
+        q[:, leg_cols[s]] = q_start[leg_cols[s]]
+    com_rel = _torso_com(model, data, q[:1], adr, torso)[0]
+    # in single support the pelvis stands over the stance ankle: the legs reach as far
+    # forward as back
+    forward = float(com_rel[0])
+    zmp_uv = zmp_reference(feet, soles, margin, forward=forward)
+    zmp = schedule.to_world(zmp_uv[:, 0], zmp_uv[:, 1])
+    z_c = pelvis_z + float(com_rel[2])
+    gains = preview_gains(1.0 / fps, z_c, preview_s)
+    com_plan, _ = preview_com(gains, zmp)
+    pelvis = np.column_stack([com_plan - (rot @ com_rel)[:2], np.full(n, pelvis_z)])
+    eye = np.tile(np.eye(3), (n, 1, 1))
+    for _ in range(max(iterations, 1)):
+        for s in SIDES:
+            leg = legs.legs[s]
+            target = (ankle_w[s] - pelvis) @ rot
+            q[:, leg_cols[s]] = solve_legs(leg, q[:, leg_cols[s]], target, eye)
+        rel = _torso_com(model, data, q, adr, torso)
+        com_w = pelvis + rel @ rot.T
+        pelvis[:, :2] += com_plan - com_w[:, :2]
+    # final legs for the last pelvis correction
+    foot_err = 0.0
+    reach = 0.0
+    for s in SIDES:
+        leg = legs.legs[s]
+        target = (ankle_w[s] - pelvis) @ rot
+        q[:, leg_cols[s]] = solve_legs(leg, q[:, leg_cols[s]], target, eye)
+        reached, _ = legs_fk(leg, q[:, leg_cols[s]])
+        foot_err = max(foot_err, float(np.linalg.norm(reached - target, axis=1).max()))
+        reach = max(reach, float(np.linalg.norm(target - leg.hip_point, axis=1).max())
+                    / leg.length)
+    rel = _torso_com(model, data, q, adr, torso)
+    com_w = pelvis + rel @ rot.T
+    com_err = float(np.linalg.norm(com_w[:, :2] - com_plan, axis=1).max())
+    goal = q
+    if compliance:
+        share = left_share(feet.stance)
+        points = {s: np.array([*p, -ankle_z]) for s, p in zmp_points(soles, margin,
+                                                                      forward).items()}
+        weight = float(mujoco.mj_getTotalmass(model)) * float(-model.opt.gravity[2])
+        goal = q + compliance_offsets(legs, q, {"l": share, "r": 1.0 - share}, points,
+                                      weight)
+    return Plan(feet.t, q, pelvis, quat, com_w, com_plan, zmp, feet.stance, foot_err,
+                com_err, ankle_w, reach, goal)

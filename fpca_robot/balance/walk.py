@@ -1,0 +1,219 @@
+"""Balance-aware retargeting of a walk: from a retargeted source to a walk the robot can stand.
+
+:func:`balance_walk` takes the ordinary retargeted trajectory (IK feet, root path, soles
+on the floor) at the human's pace and:
+
+1. finds each foot's stance in it (:func:`sim.support.foot_stance` on the replayed model)
+   and the ankle points on the floor, hence the footsteps
+   (:func:`~fpca_robot.balance.footsteps.support_schedule`);
+2. plans the walk (:func:`~fpca_robot.balance.plan.plan_walk`) at a pace (time scale)
+   and stride scale: the stride is lowered (x 0.85 a time) until the legs reach every
+   footstep within a millimetre without stretching beyond ``max_reach`` of their length
+   (a straight knee is a singularity: the swing would start with a jerk), the pace
+   slowed until every joint keeps its velocity limit (the ZMP plan is made at that
+   pace, so the slowed walk stays balanced);
+3. reports the plan's ZMP margin: the least distance of the planned motion's cart-table
+   ZMP (from the model's full-body CoM) inside the support polygon of the stance soles.
+
+Units: positions [m], angles [rad], times [s], margins [mm] where named so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca_robot.balance.config import BalanceConfig
+from fpca_robot.balance.footsteps import SIDES, SupportSchedule, support_schedule
+from fpca_robot.balance.plan import Plan, plan_walk
+from fpca_robot.errors import RetargetError
+from fpca_robot.motion.rotations import quat_to_matrix
+from fpca_robot.retarget.ground import SoleBoxes, sole_boxes
+from fpca_robot.retarget.ik import RobotLegs
+from fpca_robot.retarget.legs import legs_fk
+from fpca_robot.retarget.limits import velocity_ratio
+from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.trajectory import Trajectory
+
+__all__ = ["BalanceResult", "balance_walk", "zmp_margin_mm"]
+
+FloatArray = NDArray[np.float64]
+
+STRIDE_SHRINK = 0.85
+FOOT_TOLERANCE_M = 1e-3
+MAX_ATTEMPTS = 12
+
+
+@dataclass(frozen=True, eq=False)
+class BalanceResult:
+    """A balanced walk and how it was made.
+
+    Attributes:
+        trajectory: the planned walk (root path included) at the plan's rate.
+        plan: the plan.
+        schedule: its footsteps.
+        zmp_margin_mm: least margin of the planned ZMP inside the support polygon [mm]
+            (negative: outside somewhere).
+    """
+
+    trajectory: Trajectory
+    plan: Plan
+    schedule: SupportSchedule
+    zmp_margin_mm: float
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready figures (the retarget report's ``balance``)."""
+        s = self.schedule
+        walking = max(s.duration - 2 * s.settle, 1e-9)
+        return {"zmp_margin_mm": self.zmp_margin_mm, "stride_scale": s.stride_scale,
+                "speed_m_per_s": s.planned_distance_m / walking,
+                "planned_distance_m": s.planned_distance_m,
+                "footfalls": s.n_footfalls, "pace_factor": s.factor,
+                "duration_s": s.duration, "settle_s": s.settle,
+                "heading": s.heading.tolist(),
+                "foot_error_mm": 1000.0 * self.plan.foot_error_m,
+                "com_error_mm": 1000.0 * self.plan.com_error_m}
+
+
+def _soles(legs: RobotLegs) -> SoleBoxes:
+    return sole_boxes(legs.model, legs.foot_bodies,
+                      {s: leg.ankle_local for s, leg in legs.legs.items()})
+
+
+def _ankle_world(traj: Trajectory, legs: RobotLegs) -> FloatArray:
+    """Ankle points in the world [m], shape (T, 2, 3)."""
+    assert traj.root_pos is not None and traj.root_quat is not None
+    rot = quat_to_matrix(traj.root_quat)
+    out = []
+    for side in SIDES:
+        leg = legs.legs[side]
+        ankle, _ = legs_fk(leg, traj.q[:, list(leg.columns)])
+        out.append(traj.root_pos + np.einsum("tab,tb->ta", rot, ankle))
+    return np.stack(out, axis=1)
+
+
+def _source_stance(robot: RobotConfig, traj: Trajectory) -> NDArray[np.bool_]:
+    from fpca_robot.robot.scene import robot_scene
+    from fpca_robot.validation.stance import foot_stance
+    from sim import kinematics
+
+    if robot.scene_path is None:
+        raise RetargetError(f"robot {robot.name}: balancing needs a scene (robot on a floor)")
+    assert traj.root_pos is not None and traj.root_quat is not None
+    model = robot_scene(robot).scene
+    qpos = kinematics.trajectory_qpos(model, traj.q, traj.joint_names, traj.root_pos,
+                                      traj.root_quat)
+    rep = kinematics.replay(model, qpos)
+    return foot_stance(rep, traj.t)
+
+
+def zmp_margin_mm(plan: Plan, soles: SoleBoxes, heading: FloatArray) -> float:
+    """Least margin [mm] of the plan's cart-table ZMP inside the stance soles' hull."""
+    from sim.support import convex_hull, polygon_signed_distance, zmp_cart_table
+
+    zmp = zmp_cart_table(plan.com, plan.t)
+    yaw = float(np.arctan2(heading[1], heading[0]))
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    signs = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=np.float64)
+    local = {s: np.concatenate([soles.centre[s][b, :2] + signs * soles.half[s][b, :2]
+                                for b in range(soles.centre[s].shape[0])]) for s in SIDES}
+    worst = -np.inf
+    for k in range(plan.t.shape[0]):
+        pts = [plan.ankle_world[s][k, :2] + local[s] @ rot.T
+               for i, s in enumerate(SIDES) if plan.stance[k, i]]
+        if not pts:
+            continue
+        d = polygon_signed_distance(zmp[k], convex_hull(np.concatenate(pts)))
+        worst = max(worst, d)
+    return float(-1000.0 * worst)
+
+
+def _style(q_src: FloatArray, schedule: SupportSchedule, t: FloatArray,
+           periodic: bool) -> FloatArray:
+    """Source angles resampled onto the plan's times (arms and head keep their style)."""
+    n = q_src.shape[0]
+    kept = schedule.source_start + np.arange(schedule.frame_times.shape[0], dtype=np.float64)
+    frame = np.interp(t, schedule.frame_times, kept)
+    if periodic:
+        frame = np.mod(frame, n)
+        lo = np.floor(frame).astype(int) % n
+        hi = (lo + 1) % n
+    else:
+        frame = np.clip(frame, 0, n - 1)
+        lo = np.floor(frame).astype(int)
+        hi = np.minimum(lo + 1, n - 1)
+    w = (frame - np.floor(frame))[:, None]
+    return np.asarray((1 - w) * q_src[lo] + w * q_src[hi], dtype=np.float64)
+
+
+def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
+                 cfg: BalanceConfig, *, periodic: bool = False,
+                 min_factor: float = 1.0) -> BalanceResult:
+    """Re-plan a retargeted walk so the robot can walk it on its own feet.
+
+    Args:
+        source: the retargeted walk at the human's pace, with its root path and soles
+            on the floor (``retarget(..., method="ik", ground=True)``).
+        robot: the robot config (its joint order is the source's).
+        legs: the robot's legs.
+        cfg: the ``[balance]`` settings.
+        periodic: the source is one cycle; it is repeated ``cfg.cycles`` times.
+        min_factor: the slowest start pace (time scale) to try.
+
+    Raises:
+        RetargetError: no root path, no double support or a flight phase, or no stride
+            and pace found that the legs can reach within the velocity limits.
+    """
+    if source.root_pos is None or source.root_quat is None:
+        raise RetargetError("balancing needs the walk's root path (root_pos, root_quat)")
+    soles = _soles(legs)
+    stance = _source_stance(robot, source)
+    ankles = _ankle_world(source, legs)
+    facing = quat_to_matrix(source.root_quat[:1])[0][:2, 0]
+    q_stand = robot.standing_q()
+    ankle_z = -float(min((soles.centre[s][:, 2] - soles.half[s][:, 2]).min() for s in SIDES))
+    stand_ankles = {s: legs_fk(legs.legs[s], q_stand[None, list(legs.legs[s].columns)])[0][0]
+                    for s in SIDES}
+    width = cfg.step_width_m or float(stand_ankles["l"][1] - stand_ankles["r"][1])
+    zero = {s: legs_fk(legs.legs[s], np.zeros((1, len(legs.legs[s].columns))))[0][0]
+            for s in SIDES}
+    straight_z = ankle_z - float(min(zero[s][2] for s in SIDES))
+    pelvis_z = straight_z - cfg.crouch_m
+    v_max = robot.velocity_limits()
+    factor, stride = max(min_factor, 1e-3), cfg.stride_scale
+    last = ""
+    for _ in range(MAX_ATTEMPTS):
+        schedule = support_schedule(stance, ankles[:, :, :2], source.root_pos[:, :2], facing,
+                                    source.fps, factor=factor, stride_scale=stride,
+                                    step_width=width, settle=cfg.settle_s,
+                                    periodic=periodic, cycles=cfg.cycles,
+                                    min_double_s=cfg.min_double_support_s)
+        n = int(np.floor(schedule.duration * cfg.plan_fps + 1e-9)) + 1
+        t = np.arange(n) / cfg.plan_fps
+        style = _style(source.q, schedule, t, periodic)
+        plan = plan_walk(schedule, legs, soles, style, q_stand, fps=cfg.plan_fps,
+                         lift=cfg.lift_m, margin=cfg.zmp_margin_m, pelvis_z=pelvis_z,
+                         ankle_z=ankle_z, preview_s=cfg.preview_s,
+                         iterations=cfg.com_iterations, compliance=cfg.compliance)
+        goal = plan.q if plan.q_goal is None else plan.q_goal
+        if plan.foot_error_m > FOOT_TOLERANCE_M or plan.reach > cfg.max_reach:
+            stride *= STRIDE_SHRINK
+            last = (f"the legs miss a footstep by {1000 * plan.foot_error_m:.1f} mm or "
+                    f"stretch to {100 * plan.reach:.0f} % of their length at stride "
+                    f"x{stride / STRIDE_SHRINK:.2f}")
+            continue
+        ratio = float(velocity_ratio(goal, cfg.plan_fps, v_max).max()) if n > 1 else 0.0
+        if ratio > 1.0:
+            factor *= ratio * 1.03
+            last = f"a joint is {ratio:.2f}x its velocity limit"
+            continue
+        lower, upper = robot.position_limits()
+        offset = np.clip(goal, lower, upper) - plan.q if cfg.compliance else None
+        traj = Trajectory(np.arange(n) / cfg.plan_fps, plan.q, robot.joint_names,
+                          cfg.plan_fps, plan.root_pos, plan.root_quat, offset)
+        return BalanceResult(traj, plan, schedule, zmp_margin_mm(plan, soles,
+                                                                 schedule.heading))
+    raise RetargetError(f"no balanced walk found in {MAX_ATTEMPTS} attempts: {last}")
