@@ -35,8 +35,8 @@ from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.motion import Motion
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.scene import prepare
+from fpca_robot.validation.report import Thresholds
 from fpca_robot.validation.validate import (
-    Thresholds,
     _physics,
     perturbation_report,
     validate_trajectory,
@@ -74,7 +74,7 @@ def _one(name: str, motion: Motion, periodic: bool, robot: Any) -> dict[str, Any
     row.update(pace=bal["pace_factor"], torque=res.corrections["torque_time_scale"],
                stride=bal["stride_scale"], zmp_margin_mm=bal["zmp_margin_mm"],
                plan_speed=bal["speed_m_per_s"], plan_steps=bal["footfalls"])
-    report = validate_trajectory(robot, traj, stabilizer=True)
+    report = validate_trajectory(robot, traj, stabilizer=True).to_json()
     closed = report["physics"]
     row["hard_failures"] = report["hard_failures"]
     row["closed"] = {k: closed[k] for k in ("upright_s", "duration_s", "steps", "distance_m",

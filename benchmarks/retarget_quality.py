@@ -46,7 +46,7 @@ def _row(label: str, motion: Motion, robot: RobotConfig, opts: dict[str, Any],
     start = time.perf_counter()
     result = retarget(motion, robot, "ik", time_scale=scale, **opts)
     took = time.perf_counter() - start
-    report = validate_trajectory(robot, result.trajectory, where=label)
+    report = validate_trajectory(robot, result.trajectory, where=label).to_json()
     acc = _check(report, "acceleration_limit")
     col = _check(report, "self_collision")
     up = _check(report, "physics_upright")

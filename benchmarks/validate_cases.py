@@ -29,14 +29,15 @@ def main(files: list[str]) -> None:
     reports = {}
     if files:
         for f in files:
-            reports[Path(f).stem] = validate_trajectory(robot, load_trajectory(f), where=f)
+            report = validate_trajectory(robot, load_trajectory(f), where=f)
+            reports[Path(f).stem] = report.to_json()
     else:
         for name, build in cases.BUILDERS.items():
             case = build(robot)
             traj = Trajectory(case["t"], case["q"], tuple(case["joint_names"]),
                               float(case["fps"]), case.get("root_pos"),
                               case.get("root_quat"))
-            reports[name] = validate_trajectory(robot, traj, where=name)
+            reports[name] = validate_trajectory(robot, traj, where=name).to_json()
     names = list(reports)
     print(f"{'check':<22}" + "".join(f"{n:>15}" for n in names))
     for i, check in enumerate(reports[names[0]]["checks"]):

@@ -87,7 +87,8 @@ def run_validate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from fpca_robot.fileio import atomic_write
-    from fpca_robot.validation.validate import format_report, validate_trajectory
+    from fpca_robot.validation.report import format_report
+    from fpca_robot.validation.validate import validate_trajectory
 
     config, traj = _load(args)
     total = traj.n_frames * (1 if args.no_physics else 2)
@@ -99,10 +100,10 @@ def run_validate(args: argparse.Namespace) -> int:
         if args.perturb:
             from fpca_robot.validation.validate import perturbation_report
 
-            report["perturbation"] = perturbation_report(
+            report = report.with_perturbation(perturbation_report(
                 config, traj, args.perturb, seed=args.seed, stabilizer=args.stabilizer,
-                hold_s=args.hold, where=str(args.trajectory))
-    text = json.dumps(json_ready(report), indent=2, allow_nan=False)
+                hold_s=args.hold, where=str(args.trajectory)))
+    text = json.dumps(json_ready(report.to_json()), indent=2, allow_nan=False)
     if args.json == "-":
         print(text)
     else:
@@ -110,7 +111,7 @@ def run_validate(args: argparse.Namespace) -> int:
             with atomic_write(args.json) as fh:
                 fh.write(text + "\n")
         print(format_report(report))
-    return 0 if report["passed"] else 1
+    return 0 if report.passed else 1
 
 
 def _frames(args: argparse.Namespace) -> tuple[Any, Any, Any]:

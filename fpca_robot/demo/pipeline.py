@@ -186,7 +186,7 @@ def step_validate(state: DemoState) -> None:
             state.hooks.tick("validate", min(done[0], total), total)
 
         reports[name] = validate_trajectory(state.robot, traj, where=f"{name}.npz",
-                                            progress=progress)
+                                            progress=progress).to_json()
     passed = all(r["passed"] for r in reports.values())
     state.write_json("report", "report.json",
                      {"robot": state.robot.name, "passed": passed, "trajectories": reports})

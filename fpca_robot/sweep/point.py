@@ -207,13 +207,13 @@ def evaluate_point(setup: SweepSetup, options: SweepOptions, index: int,
         time_scale, limited = float(result.report.time_scale), result.report.total_limited
     report = validate_trajectory(setup.robot, traj, physics=options.physics, where=name)
     keys = ("name", "value", "threshold", "unit", "passed", "hard", "op")
-    checks = tuple({k: c[k] for k in keys} for c in report["checks"])
+    checks = tuple({k: c.as_dict()[k] for k in keys} for c in report.checks)
     return PointResult(index, sd_t, alpha_t, tuple(float(v) for v in used),
-                       passed=bool(report["passed"]), checks=checks,
-                       hard_failures=tuple(report["hard_failures"]),
-                       warnings=tuple(report["warnings"]), frames=int(report["frames"]),
-                       duration_s=float(report["duration_s"]), time_scale=time_scale,
-                       limited_samples=int(limited), fell_at_s=report["fell_at_s"])
+                       passed=report.passed, checks=checks,
+                       hard_failures=tuple(report.hard_failures),
+                       warnings=tuple(report.warnings), frames=report.frames,
+                       duration_s=report.duration_s, time_scale=time_scale,
+                       limited_samples=int(limited), fell_at_s=report.fell_at_s)
 
 
 # -- worker processes ------------------------------------------------------------------

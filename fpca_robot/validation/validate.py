@@ -19,9 +19,7 @@ that view, not a walk through space.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -31,39 +29,13 @@ from fpca_robot.errors import ConfigError
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.scene import Prepared, prepare
 from fpca_robot.robot.trajectory import Trajectory
+from fpca_robot.validation.report import Thresholds, ValidationReport
 from fpca_robot.validation.walk import HOLD_S, MIN_CYCLES
 
-__all__ = ["Thresholds", "format_report", "perturbation_report", "validate_trajectory"]
+__all__ = ["perturbation_report", "validate_trajectory"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
-
-
-@dataclass(frozen=True)
-class Thresholds:
-    """Thresholds of the checks that the config does not set.
-
-    Attributes:
-        penetration_mm: floor penetration tolerated [mm].
-        self_collision_mm: interpenetration of robot geoms tolerated [mm].
-        skating_mm: horizontal slip of a stance foot per step [mm].
-        zmp_fraction: fraction of supported frames whose ZMP must be inside the support.
-        zmp_outside_mm: worst ZMP distance outside the support polygon [mm].
-        tracking_rmse_rad: physics tracking RMSE [rad].
-        tilt_warn_deg: torso tilt that draws a warning [deg].
-        fall_tilt_deg: torso tilt that counts as a fall [deg].
-        fall_height_fraction: pelvis height, as a fraction of standing, that is a fall.
-    """
-
-    penetration_mm: float = 5.0
-    self_collision_mm: float = 1.0
-    skating_mm: float = 10.0
-    zmp_fraction: float = 0.95
-    zmp_outside_mm: float = 20.0
-    tracking_rmse_rad: float = 0.1
-    tilt_warn_deg: float = 20.0
-    fall_tilt_deg: float = 45.0
-    fall_height_fraction: float = 0.5
 
 
 def _acceleration_limits(config: RobotConfig, model: Any) -> FloatArray:
@@ -84,7 +56,7 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
                         thresholds: Thresholds | None = None, where: str = "<trajectory>",
                         progress: Progress | None = None, stabilizer: bool = False,
                         hold_s: float = HOLD_S, min_cycles: int = MIN_CYCLES
-                        ) -> dict[str, Any]:
+                        ) -> ValidationReport:
     """Run every check of a trajectory on the robot.
 
     Args:
@@ -101,15 +73,9 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
         min_cycles: a periodic trajectory (one cycle) is played this many times.
 
     Returns:
-        The report: ``checks`` (list of ``{name, value, threshold, unit, passed, hard, op,
-        detail}``), ``passed`` (every hard check passed), ``hard_failures``, ``warnings``
-        (soft checks that failed), ``fell_at_s`` (``None`` if upright or no physics),
-        ``physics`` (playback figures, :func:`~fpca_robot.validation.walk.walk_figures`
-        included, or ``None``), ``peak_torque_nm`` and
-        ``stall_torque_nm`` per joint, ``unsupported_root_wrench`` (the largest root force
-        [N] and moment [N m] that floor forces inside the stance soles' friction cones
-        could not supply), ``root_source``, ``frames``, ``fps``, ``duration_s``,
-        ``robot``, ``thresholds``.
+        The report (:class:`~fpca_robot.validation.report.ValidationReport`; its
+        :meth:`~fpca_robot.validation.report.ValidationReport.to_json` is what
+        ``validate --json`` writes).
     """
     from fpca_robot.validation.stance import foot_stance
     from sim import checks, kinematics, support, torques
@@ -135,34 +101,19 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
                                     damping_torque=terms.damping),
     ]
     phys: dict[str, Any] | None = None
-    fell_at: float | None = None
     if physics:
         phys, physics_results = _physics(config, prep, th, stabilizer=stabilizer,
                                          hold_s=hold_s, min_cycles=min_cycles,
                                          progress=progress)
         results += physics_results
-        fell_at = phys["fell_at_s"]
-    hard_fail = [c.name for c in results if c.hard and not c.passed]
-    return {
-        "robot": config.name,
-        "trajectory": where,
-        "frames": int(t.shape[0]),
-        "fps": prep.fps,
-        "duration_s": float(t[-1] - t[0]),
-        "root_source": prep.root_source,
-        "checks": [c.as_dict() for c in results],
-        "passed": not hard_fail,
-        "hard_failures": hard_fail,
-        "warnings": [c.name for c in results if not c.hard and not c.passed],
-        "fell_at_s": fell_at,
-        "physics": phys,
-        "peak_torque_nm": dict(zip(names, np.abs(tau).max(axis=0).tolist(), strict=True)),
-        "stall_torque_nm": dict(zip(names, stall.tolist(), strict=True)),
-        "unsupported_root_wrench": {
-            "max_force_n": float(terms.residual_force.max(initial=0.0)),
-            "max_moment_nm": float(terms.residual_moment.max(initial=0.0))},
-        "thresholds": asdict(th),
-    }
+    return ValidationReport(
+        robot=config.name, trajectory=where, frames=int(t.shape[0]), fps=prep.fps,
+        duration_s=float(t[-1] - t[0]), root_source=prep.root_source, checks=tuple(results),
+        thresholds=th, physics=phys,
+        peak_torque_nm=dict(zip(names, np.abs(tau).max(axis=0).tolist(), strict=True)),
+        stall_torque_nm=dict(zip(names, stall.tolist(), strict=True)),
+        unsupported_force_n=float(terms.residual_force.max(initial=0.0)),
+        unsupported_moment_nm=float(terms.residual_moment.max(initial=0.0)))
 
 
 def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer: bool,
@@ -240,45 +191,3 @@ def perturbation_report(config: RobotConfig, traj: Trajectory, n: int, *, seed: 
     up = sum(1 for r in runs if r["fell_at_s"] is None)
     return {"n": n, "seed": seed, "stabilizer": stabilizer, "upright_fraction": up / n,
             "runs": runs}
-
-
-def _num(x: float) -> str:
-    if not math.isfinite(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:.4g}"
-
-
-def format_report(report: dict[str, Any]) -> str:
-    """A readable table of a :func:`validate_trajectory` report."""
-    lines = [f"{report['trajectory']} on {report['robot']}: {report['frames']} frames at "
-             f"{report['fps']:g} fps ({report['duration_s']:.2f} s), root path: "
-             f"{report['root_source']}", ""]
-    head = f"{'check':<22}{'value':>11} {'':<2}{'threshold':>10} {'unit':<9}{'kind':<6}result"
-    lines += [head, "-" * len(head)]
-    for c in report["checks"]:
-        verdict = "ok" if c["passed"] else ("FAIL" if c["hard"] else "warn")
-        lines.append(f"{c['name']:<22}{_num(c['value']):>11} {c['op']:<2}"
-                     f"{_num(c['threshold']):>10} {c['unit']:<9}"
-                     f"{'hard' if c['hard'] else 'soft':<6}{verdict}")
-        if c["detail"] and (not c["passed"] or c["name"] in ("joint_torque", "physics_upright")):
-            lines.append(f"{'':<4}{c['detail']}")
-    lines.append("")
-    phys = report["physics"]
-    if phys is not None:
-        lines.append(f"physics: {phys['sim_time_s']:.2f} s simulated in "
-                     f"{phys['wall_time_s']:.2f} s ({phys['realtime_factor']:.0f}x real time)")
-        if "steps" in phys:
-            lines.append(f"  {'stabilizer on' if phys['stabilizer'] else 'open loop'}: "
-                         f"upright {phys['upright_s']:.2f} of {phys['duration_s']:.2f} s "
-                         f"({phys['cycles']} cycle(s) and a {phys['hold_s']:g} s hold), "
-                         f"{phys['steps']} steps, {phys['distance_m']:.3f} of "
-                         f"{phys['planned_distance_m']:.3f} m planned")
-    pert = report.get("perturbation")
-    if pert:
-        lines.append(f"perturbed models: {100 * pert['upright_fraction']:.0f} % of "
-                     f"{pert['n']} stay up (seed {pert['seed']})")
-    verdict = "PASSED" if report["passed"] else \
-        f"FAILED ({', '.join(report['hard_failures'])})"
-    warn = f"; warnings: {', '.join(report['warnings'])}" if report["warnings"] else ""
-    lines.append(f"result: {verdict}{warn}")
-    return "\n".join(lines)

@@ -19,7 +19,8 @@ from fpca_robot.errors import ConfigError, RetargetError
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.scene import prepare
-from fpca_robot.validation.validate import Thresholds, _physics
+from fpca_robot.validation.report import Thresholds
+from fpca_robot.validation.validate import _physics
 from fpca_robot.validation.walk import count_footfalls, playback_samples
 from sim import model as sim_model
 from sim import playback

@@ -44,8 +44,7 @@ def scaled(walk: Motion, robot: RobotConfig) -> RetargetResult:
 
 
 def _torque_check(robot: RobotConfig, traj: Trajectory) -> dict[str, object]:
-    report = validate_trajectory(robot, traj, physics=False)
-    return next(c for c in report["checks"] if c["name"] == "joint_torque")
+    return validate_trajectory(robot, traj, physics=False).check("joint_torque").as_dict()
 
 
 def test_torque_scale_makes_the_validation_torque_check_pass(

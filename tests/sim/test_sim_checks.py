@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -38,7 +39,7 @@ def _traj(case: dict[str, Any]) -> Trajectory:
 
 @pytest.fixture(scope="module")
 def reports(op3: RobotConfig) -> dict[str, dict[str, Any]]:
-    return {name: validate_trajectory(op3, _traj(build(op3)), where=name)
+    return {name: validate_trajectory(op3, _traj(build(op3)), where=name).to_json()
             for name, build in cases.BUILDERS.items()}
 
 
@@ -346,3 +347,34 @@ def test_time_scaling_leaves_the_skating_unchanged() -> None:
     assert 4.0 <= values[True][0] < 12.0
     assert values[True][1] == pytest.approx(values[True][0], rel=0.1)
     assert values[False][1] > 10 * values[False][0]     # absolute speeds: swing as stance
+
+
+def test_the_report_is_typed_and_its_json_is_what_validate_writes(op3: RobotConfig,
+                                                                  tmp_path: Path) -> None:
+    import dataclasses
+    import json
+
+    from fpca_robot.cli import main
+    from fpca_robot.errors import FpcaRobotError
+    from fpca_robot.robot.trajectory import save_trajectory
+
+    traj = _traj(cases.BUILDERS["outside_limits"](op3))
+    report = validate_trajectory(op3, traj, physics=False, where="outside_limits")
+    assert not report.passed and "position_limit" in report.hard_failures
+    assert report.check("position_limit").passed is False
+    with pytest.raises(FpcaRobotError, match="no check 'nope'.*position_limit"):
+        report.check("nope")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        report.frames = 1  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        report.peak_torque_nm["l_knee"] = 0.0  # type: ignore[index]
+    path = tmp_path / "t.npz"
+    save_trajectory(path, traj)
+    out = tmp_path / "r.json"
+    assert main(["validate", str(path), "--robot", "op3", "--no-physics",
+                 "--json", str(out)]) == 1
+    written = json.loads(out.read_text())
+    expected = report.to_json()
+    assert written["passed"] is False and written["hard_failures"] == expected["hard_failures"]
+    assert [c["name"] for c in written["checks"]] == [c.name for c in report.checks]
+    assert written["checks"][0]["value"] == pytest.approx(expected["checks"][0]["value"])

@@ -175,7 +175,7 @@ def test_a_point_matches_synthesize_retarget_validate_by_hand(swept: dict[int, P
     alpha = np.asarray(point["sd"]) * np.sqrt(model.eigenvalues[:2])
     motion = Synthesizer(model).motion(alpha, cycles=1, fps=30.0)
     traj = retarget(motion, robot, "ik").trajectory
-    direct = validate_trajectory(robot, traj, physics=False)
+    direct = validate_trajectory(robot, traj, physics=False).to_json()
     assert point["frames"] == direct["frames"]
     assert point["hard_failures"] == direct["hard_failures"]
     for c in direct["checks"]:
