@@ -24,12 +24,24 @@ Then min / median / max per family. ``--sweep`` instead prints the family median
 ``contact`` for a range of rolling radii; ``--contacts`` prints the family min / median /
 max of ``contact`` for a range of speed thresholds of the pelvis-relative contacts.
 
-Usage: ``python benchmarks/root_accuracy.py [MOCAP] [--sweep | --contacts]``.
+``--protocol`` is the held-out protocol of the scaled contact thresholds
+(:class:`fpca_robot.motion.contact_scales.ScaleRules`): for each direction, the rules are chosen on
+a grid by the *training* clips alone (the smallest worst error relative to each family's
+target: walks 0.5 cm/m, runs 3, sprints 5; ties go to the rules nearest the defaults),
+then every *held-out* clip is reported with the chosen rules, clip by clip, with its
+family's worst against the target. Directions: normal walks -> the rest; elderly,
+exhausted and runs -> normal walks and sprints; runs -> walks and sprints. The sprints
+are built from the ten runs played 2, 2.5 and 3 times faster and resampled to 30 fps
+(6-11 m/s, two or three frames of stance per foot); the CMU clips (120 fps) are also
+resampled to 30 fps as they are and played twice as fast (walks, one hop; not sprints).
+
+Usage: ``python benchmarks/root_accuracy.py [MOCAP] [--sweep | --contacts | --protocol]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -37,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from fpca_robot.motion.bvh import read_bvh
+from fpca_robot.motion.contact_scales import ScaleRules
 from fpca_robot.motion.contacts import ContactParams
 from fpca_robot.motion.motion import Motion
 from fpca_robot.motion.rolling import rolling_steps
@@ -48,6 +61,7 @@ from fpca_robot.motion.root_estimate import (
     human_foot_rotations,
     root_metrics,
 )
+from fpca_robot.motion.rotations import matrix_to_quat, quat_to_matrix
 
 DEFAULT_MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap"
 
@@ -173,6 +187,118 @@ def _contact_sweep(clips: list[Path]) -> None:
               + " | ".join(_min_median_max(np.array(errs[f])) for f in fams))
 
 
+def played_faster(motion: Motion, factor: float, fps: float = 30.0) -> Motion:
+    """The motion played ``factor`` times faster, resampled to ``fps``.
+
+    Local rotations are interpolated as normalised quaternions (nearest sign), local
+    translations linearly; the root travels the same path in ``1 / factor`` of the time.
+    """
+    n = motion.n_frames
+    dur = (n - 1) / motion.fps / factor
+    src = np.arange(int(np.floor(dur * fps + 1e-9)) + 1) / fps * factor * motion.fps
+    i0 = np.clip(np.floor(src).astype(np.int64), 0, n - 2)
+    w = (src - i0)[:, None, None]
+    q = matrix_to_quat(motion.rotations)
+    q0, q1 = q[i0], q[i0 + 1]
+    sign = np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    qq = (1 - w) * q0 + w * sign * q1
+    qq /= np.linalg.norm(qq, axis=-1, keepdims=True)
+    tr = (1 - w) * motion.translations[i0] + w * motion.translations[i0 + 1]
+    return motion.with_frames(quat_to_matrix(qq), tr, fps=fps,
+                              name=f"{Path(motion.name).stem} x{factor:g}")
+
+
+TARGETS = {"walk": 0.5, "run": 3.0, "sprint": 5.0, "cmu": 0.5}
+"""Worst error per kind of clip the protocol checks [cm/m]. The CMU clips are walks (and
+a hop) whose feet slide in the capture itself: even the contacts along their own root
+(``truth-c``) leave 1.4-6.2 cm/m, and pinning the slowest true joint (``floor``) 2.0-5.2,
+so the walks' bound is out of reach of a no-slip model there; they are reported against
+it all the same."""
+
+GRID = {"froude_on": (0.13, 0.17, 0.22), "travel_on": (0.1, 0.15, 0.2),
+        "hysteresis": (1.5, 1.8, 2.2)}
+"""Rules the protocol chooses from (the others at their defaults)."""
+
+DIRECTIONS: tuple[tuple[str, tuple[str, ...], tuple[str, ...]], ...] = (
+    ("normal walks -> the rest", ("walk_normal",),
+     ("walk_elderly", "walk_exhausted", "run_normal", "sprint", "cmu_131", "cmu_30fps")),
+    ("elderly, exhausted, runs -> normal walks, sprints",
+     ("walk_elderly", "walk_exhausted", "run_normal"),
+     ("walk_normal", "sprint", "cmu_131", "cmu_30fps")),
+    ("runs -> walks, sprints", ("run_normal",),
+     ("walk_normal", "walk_elderly", "walk_exhausted", "sprint", "cmu_131", "cmu_30fps")),
+)
+
+
+def _kind(family: str) -> str:
+    return family.split("_")[0]
+
+
+def _protocol_clips(clips: list[Path]) -> dict[str, list[Motion]]:
+    fams: dict[str, list[Motion]] = {}
+    for path in clips:
+        fams.setdefault(_family(path), []).append(read_bvh(path))
+    fams["sprint"] = [played_faster(m, f) for m in fams.get("run_normal", [])
+                      for f in (2.0, 2.5, 3.0)]
+    fams["cmu_30fps"] = [played_faster(m, f) for m in fams.get("cmu_131", [])
+                         for f in (1.0, 2.0)]
+    return fams
+
+
+def _errors(motions: list[Motion], rules: ScaleRules) -> list[tuple[float, float]]:
+    """Per clip ``(cm/m, max m)``; an estimate that fails counts as infinitely wrong."""
+    out = []
+    for m in motions:
+        try:
+            r = estimate_motion_root(m, contact_rules=rules).metrics()
+            out.append((100 * r["root_error_m_per_m"], r["max_root_error_m"]))
+        except ValueError:
+            out.append((float("inf"), float("inf")))
+    return out
+
+
+def _protocol(clips: list[Path]) -> None:
+    fams = _protocol_clips(clips)
+    default = ScaleRules()
+    grid = [dict(zip(GRID, vals, strict=True)) for vals in itertools.product(*GRID.values())]
+    cache: dict[tuple[int, str], list[tuple[float, float]]] = {}
+
+    def errs(k: int, fam: str) -> list[tuple[float, float]]:
+        if (k, fam) not in cache:
+            cache[(k, fam)] = _errors(fams[fam], ScaleRules(**grid[k]))
+        return cache[(k, fam)]
+
+    def nearness(k: int) -> float:
+        return sum(abs(GRID[key].index(v) - GRID[key].index(getattr(default, key)))
+                   for key, v in grid[k].items())
+
+    short: list[str] = []
+    for title, train, test in DIRECTIONS:
+        fit = tuple(f for f in train if f in fams)
+
+        def score(k: int, fit: tuple[str, ...] = fit) -> tuple[float, float]:
+            worst = max(max(e for e, _ in errs(k, f)) / TARGETS[_kind(f)] for f in fit)
+            return round(worst, 2), nearness(k)
+
+        best = min(range(len(grid)), key=score)
+        print(f"\n== {title}: chosen on {', '.join(fit)}: {grid[best]} "
+              f"(train worst / target {score(best)[0]:.2f})")
+        for fam in (f for f in test if f in fams):
+            vals = errs(best, fam)
+            for m, (e, mx) in zip(fams[fam], vals, strict=True):
+                label = Path(m.name).name.removesuffix(".bvh")
+                print(f"  {fam:<15}{label:<36}{m.n_frames:>6}{e:>9.3f} cm/m"
+                      f"{mx:>8.3f} m")
+            col = np.array([e for e, _ in vals])
+            worst, target = float(col.max()), TARGETS[_kind(fam)]
+            flag = "ok" if worst < target else "OVER TARGET"
+            print(f"  {fam:<15}min / median / max {col.min():.3f} / {np.median(col):.3f} / "
+                  f"{worst:.3f} cm/m (target < {target:g}) {flag}")
+            if worst >= target:
+                short.append(f"{title}: {fam} worst {worst:.2f} cm/m >= {target:g}")
+    print("\nshortfalls: " + ("none" if not short else "; ".join(short)))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mocap", nargs="?", type=Path, default=DEFAULT_MOCAP)
@@ -180,13 +306,16 @@ def main() -> int:
     group.add_argument("--sweep", action="store_true", help="sweep the rolling radius")
     group.add_argument("--contacts", action="store_true",
                        help="sweep the speed thresholds of the pelvis-relative contacts")
+    group.add_argument("--protocol", action="store_true",
+                       help="held-out protocol of the scaled contact rules, sprints included")
     args = parser.parse_args()
     clips = sorted((args.mocap / "bandai_dataset2").glob("*.bvh")) + sorted(
         (args.mocap / "cmu_131").glob("*.bvh"))
     if not clips:
         print(f"no clips under {args.mocap}", file=sys.stderr)
         return 2
-    (_sweep if args.sweep else _contact_sweep if args.contacts else _table)(clips)
+    (_sweep if args.sweep else _contact_sweep if args.contacts
+     else _protocol if args.protocol else _table)(clips)
     return 0
 
 

@@ -25,9 +25,13 @@ between the estimated and the true root (both starting at the true first positio
 metre of true horizontal path. --contacts "input root" detects the contacts on the world
 foot paths of the input's root instead (better on runs where that root is trusted);
 --contacts baseline on the lowest-foot-point path.
+Contact thresholds scale with the leg length, the travel speed and the frame rate
+(walks to 10 m/s sprints at 30 fps); where the contacts stay ambiguous the report says
+how much (contact_ambiguity) and how sure each stance phase is (feet.*.confidence).
 JSON keys: input, kind, frames, fps, contacts_from, root_error_m_per_m, max_root_error_m,
 path_length_m, stance_fraction {left, right}, flight_frames, flights, footfalls {left,
-right}, output.
+right}, feet {left, right: stance_phases, flights, touchdowns, liftoffs, confidence,
+ambiguous_frames}, contact_ambiguity {frames, fraction, root_m}, output.
 """
 
 
@@ -123,6 +127,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"  flight          {report['flight_frames']} frames in {report['flights']} "
           "phase(s)")
     print(f"  contacts        detected along the {report['contacts_from']} path")
+    amb = report["contact_ambiguity"]
+    phases = ", ".join(f"{k} {v['stance_phases']} stance / {v['flights']} flight"
+                       for k, v in report["feet"].items())
+    print(f"  phases          {phases}")
+    print(f"  ambiguity       {amb['frames']} frame(s) ({100 * amb['fraction']:.1f} %), "
+          f"up to {amb['root_m']:.3f} m of root")
     if args.output is not None:
         print(f"  wrote {args.output}")
     return 0

@@ -159,7 +159,8 @@ def _run_levels(height: FloatArray, still: BoolArray,
 
 def point_contact(points: ArrayLike, fps: float, *, up: int = 1,
                   params: ContactParams | None = None,
-                  ground: ArrayLike | None = None) -> BoolArray:
+                  ground: ArrayLike | None = None,
+                  speed_scale: ArrayLike | None = None) -> BoolArray:
     """Contact state of one foot point (heel or toe).
 
     The point is *still* while its speed stays low (hysteresis between ``speed_on`` and
@@ -175,6 +176,9 @@ def point_contact(points: ArrayLike, fps: float, *, up: int = 1,
         params: thresholds; defaults when ``None``.
         ground: known ground height under the point [m], shape (T,) or scalar; when
             given, heights are measured from it instead of from each run's level.
+        speed_scale: per frame, a factor (> 0) the speed thresholds are multiplied by,
+            shape (T,) or scalar (for thresholds that follow the motion's own speed,
+            :mod:`fpca_robot.motion.contact_scales`); 1 when ``None``.
 
     Returns:
         Per frame, whether the point touches the ground, shape (T,).
@@ -188,6 +192,11 @@ def point_contact(points: ArrayLike, fps: float, *, up: int = 1,
     if n == 0:
         return contact
     speed = _stillness_speed(p, fps)
+    if speed_scale is not None:
+        scale = np.broadcast_to(np.asarray(speed_scale, dtype=np.float64), (n,))
+        if not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ContactInputError("speed scale must be finite and > 0 in every frame")
+        speed = speed / scale
     still = _hysteresis(speed < prm.speed_on, speed > prm.speed_off,
                         initial=bool(speed[0] <= prm.speed_off))
     height = p[:, up]
@@ -229,7 +238,8 @@ def clean_phases(stance: BoolArray, min_stance: int, min_swing: int) -> BoolArra
 
 
 def detect_foot_contacts(heel: ArrayLike, toe: ArrayLike, fps: float, *, up: int = 1,
-                         params: ContactParams | None = None) -> FootContacts:
+                         params: ContactParams | None = None,
+                         speed_scale: ArrayLike | None = None) -> FootContacts:
     """Stance phases and touch-down frames of one foot.
 
     Args:
@@ -238,6 +248,8 @@ def detect_foot_contacts(heel: ArrayLike, toe: ArrayLike, fps: float, *, up: int
         fps: frame rate [1/s].
         up: index of the vertical axis (1 for Y up, 2 for Z up).
         params: thresholds; defaults when ``None``.
+        speed_scale: per-frame factor of the speed thresholds, shape (T,) or scalar
+            (see :func:`point_contact`); 1 when ``None``.
 
     Returns:
         ``FootContacts(stance (T,), footfalls)``.
@@ -251,8 +263,8 @@ def detect_foot_contacts(heel: ArrayLike, toe: ArrayLike, fps: float, *, up: int
     if h.shape != t.shape:
         raise ContactInputError(f"heel trajectory has shape {h.shape} but toe has {t.shape}; "
                                 "expected the same (T, 3)")
-    stance = (point_contact(h, fps, up=up, params=prm)
-              | point_contact(t, fps, up=up, params=prm))
+    stance = (point_contact(h, fps, up=up, params=prm, speed_scale=speed_scale)
+              | point_contact(t, fps, up=up, params=prm, speed_scale=speed_scale))
     min_stance = int(np.ceil(prm.min_stance_s * fps - 1e-9))
     min_swing = int(np.ceil(prm.min_swing_s * fps - 1e-9))
     stance = clean_phases(stance, min_stance, min_swing)

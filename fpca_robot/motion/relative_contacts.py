@@ -17,8 +17,10 @@ taken as the upper envelope of the feet's backward speeds relative to the pelvis
 4. **Contacts**: the ordinary heel-and-toe detector
 (:func:`fpca_robot.motion.contacts.detect_foot_contacts`)
    on the horizontal foot motion along the guessed path. The travel speed within a
-   stride varies by a few tenths of a metre per second about its envelope, so the speed
-   thresholds are looser than on a true world path (:data:`RELATIVE_CONTACT_PARAMS`).
+   stride varies about its envelope by a share of the speed itself, so the speed
+   thresholds are looser than on a true world path and follow the clip's leg length and
+   travel speed (:func:`relative_scales`, :mod:`fpca_robot.motion.contact_scales`); fixed thresholds
+   (:data:`RELATIVE_CONTACT_PARAMS`) are still accepted.
 5. **Long flights**: a flight longer than :data:`MAX_FLIGHT_S` is not one (the envelope
    was wrong there: a foot gesturing or sliding low while the body stays); inside it the
    contacts come from the lowest-point path instead.
@@ -43,6 +45,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
+from fpca_robot.motion.contact_phases import still_speed
+from fpca_robot.motion.contact_scales import (
+    GRAVITY,
+    ContactScales,
+    ScaleRules,
+    contact_scales,
+    leg_length,
+)
 from fpca_robot.motion.contacts import ContactInputError, ContactParams, detect_foot_contacts, runs
 from fpca_robot.motion.root import lowest_point_root
 
@@ -51,6 +61,9 @@ __all__ = [
     "RELATIVE_CONTACT_PARAMS",
     "guessed_path",
     "pelvis_relative_contacts",
+    "relative_scales",
+    "smoothed_path",
+    "thresholds",
     "refine_contacts",
     "travel_velocity",
 ]
@@ -59,7 +72,8 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 RELATIVE_CONTACT_PARAMS = ContactParams(speed_on=0.5, speed_off=0.8)
-"""Contact thresholds on the guessed world paths: one set for every clip and gait. Over
+"""Fixed contact thresholds on the guessed world paths (the default before the scaled
+ones; they find no stance in a 10 m/s sprint). Over
 the 46 Bandai clips, with ``window_s`` 0.2 s and one refinement, speeds (0.4, 0.7),
 (0.5, 0.8) and (0.6, 0.9) m/s all keep the runs under 2.7 cm/m and the walks under 0.31;
 (0.3, 0.5), the thresholds on true world paths, leaves runs up to 10.7 and walks up to
@@ -78,6 +92,10 @@ MAX_FLIGHT_S = 0.3
 travel velocity is poor (a foot sliding or gesturing low while the body stays), the
 guessed path makes the stance foot move and a long false flight appears; inside such a
 stretch the contacts come from the lowest-point path instead."""
+
+RUN_FROUDE = 0.5
+"""Froude number ``v^2 / (g L)`` of the walk-run transition: slower bodies walk, with a
+foot always on the ground, so trimming a stance's ends never opens a flight there."""
 
 SMOOTH_S = 0.1
 """Half-width of the smoothing of the estimated root velocity in :func:`refine_contacts` [s]."""
@@ -161,19 +179,111 @@ def guessed_path(rel: ArrayLike, fps: float, *, up: int = 1,
                       dtype=np.float64)
 
 
-def _detect(rel: FloatArray, path: FloatArray, fps: float, up: int, params: ContactParams,
+def relative_scales(rel: ArrayLike, fps: float, *, up: int = 1,
+                    rules: ScaleRules | None = None,
+                    window_s: float = WINDOW_S) -> ContactScales:
+    """Contact thresholds scaled to the clip (:mod:`fpca_robot.motion.contact_scales`).
+
+    The leg length comes from the foot points, the travel speed from
+    :func:`travel_velocity`.
+
+    Args:
+        rel: foot points relative to the pelvis, world-oriented [m], shape (T, F, P, 3).
+        fps: frame rate [1/s].
+        up: index of the vertical axis.
+        rules: the dimensionless rules; defaults when ``None``.
+        window_s: window of the speed envelope [s].
+
+    Returns:
+        The clip's thresholds and per-frame speed scale.
+    """
+    p = _check(rel, fps, up)
+    speed = np.linalg.norm(travel_velocity(p, fps, up=up, window_s=window_s), axis=1)
+    return contact_scales(p, speed, fps, up=up, rules=rules)
+
+
+Thresholds = tuple[ContactParams, FloatArray | None]
+"""Contact parameters and the per-frame factor of their speeds (``None``: 1)."""
+
+
+def thresholds(rel: ArrayLike, fps: float, *, up: int = 1,
+               params: ContactParams | None = None, rules: ScaleRules | None = None,
+               window_s: float = WINDOW_S) -> Thresholds:
+    """The detector's thresholds and per-frame speed factor for a clip.
+
+    Args:
+        rel: foot points relative to the pelvis, world-oriented [m], shape (T, F, P, 3).
+        fps: frame rate [1/s].
+        up: index of the vertical axis.
+        params: fixed thresholds (returned with no speed factor), or ``None`` for the
+            scaled ones (:func:`relative_scales` with ``rules``).
+        rules: the dimensionless rules of the scaled thresholds.
+        window_s: window of the speed envelope [s].
+
+    Returns:
+        ``(params, speed_scale (T,) or None)``.
+    """
+    return _thresholds(_check(rel, fps, up), fps, up, params, rules, window_s)
+
+
+def _thresholds(rel: FloatArray, fps: float, up: int, params: ContactParams | None,
+                rules: ScaleRules | None, window_s: float) -> Thresholds:
+    if params is not None:
+        return params, None
+    sc = relative_scales(rel, fps, up=up, rules=rules, window_s=window_s)
+    return sc.params, sc.speed_scale
+
+
+def _detect(rel: FloatArray, path: FloatArray, fps: float, up: int, th: Thresholds,
             *, horizontal: bool) -> BoolArray:
     """Stance per foot of ``rel`` moved along ``path``; heights zeroed if ``horizontal``."""
     world = rel + path[:, None, None, :]
     if horizontal:
         world[..., up] = 0.0
-    return np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
-                                          params=params).stance
-                     for f in range(world.shape[1])], axis=1)
+    stance = np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
+                                            params=th[0], speed_scale=th[1]).stance
+                       for f in range(world.shape[1])], axis=1)
+    horiz = [k for k in range(3) if k != up]
+    speed = np.linalg.norm(np.gradient(path[:, horiz], axis=0), axis=1) * fps
+    may_fly = speed >= np.sqrt(RUN_FROUDE * GRAVITY * leg_length(rel, up))
+    trimmed = _trim_edges(stance, still_speed(world, fps, th[1]), th[0])
+    # below the walk-run transition no trimmed frame may leave the body without support
+    keep = ~trimmed.any(axis=1) & stance.any(axis=1) & ~may_fly
+    trimmed[keep] = stance[keep]
+    return trimmed
+
+
+def _trim_edges(stance: BoolArray, speed: FloatArray, params: ContactParams) -> BoolArray:
+    """Stance phases without their first and last frames that are not strictly still.
+
+    The hysteresis keeps a stance whole while its speed stays under ``speed_off``, which
+    is what it is for inside a stance; at its ends, though, a foot between ``speed_on``
+    and ``speed_off`` is landing or pushing off, and pinning it drags the root. Each
+    phase is cut to its frames from the first to the last with a speed under
+    ``speed_on``, or, in a phase that never gets that slow (one filled in from the
+    lowest-point path, where the guessed travel speed was off), under its own slowest
+    speed times ``speed_off / speed_on``.
+    """
+    speed_on = params.speed_on
+    ratio = params.speed_off / params.speed_on if params.speed_on > 0 else 1.0
+    out = stance.copy()
+    n = stance.shape[0]
+    for f in range(stance.shape[1]):
+        for a, b, on in runs(stance[:, f]):
+            if not on:
+                continue
+            limit = max(speed_on, ratio * float(speed[a:b, f].min()))
+            calm = np.flatnonzero(speed[a:b, f] <= limit)
+            if calm.size:
+                if a > 0:
+                    out[a:a + calm[0], f] = False
+                if b < n:
+                    out[a + calm[-1] + 1:b, f] = False
+    return out
 
 
 def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
-                       params: ContactParams) -> BoolArray:
+                       params: Thresholds) -> BoolArray:
     """``stance`` with its flights longer than :data:`MAX_FLIGHT_S` redetected.
 
     Inside those the contacts come from the lowest-point path (horizontal speeds only).
@@ -191,7 +301,8 @@ def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
 
 def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
                              params: ContactParams | None = None,
-                             window_s: float = WINDOW_S) -> BoolArray:
+                             window_s: float = WINDOW_S,
+                             rules: ScaleRules | None = None) -> BoolArray:
     """Stance flags of each foot from its motion relative to the pelvis.
 
     The heel-and-toe detector runs on the horizontal motion along :func:`guessed_path`
@@ -203,9 +314,10 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
             the heel (or ankle) first and the toe last.
         fps: frame rate [1/s].
         up: index of the vertical axis.
-        params: thresholds on the guessed world paths; :data:`RELATIVE_CONTACT_PARAMS`
-            when ``None``.
+        params: fixed thresholds on the guessed world paths; when ``None`` they are
+            scaled to the clip (:func:`relative_scales` with ``rules``).
         window_s: window of the speed envelope [s].
+        rules: the dimensionless rules of the scaled thresholds; defaults when ``None``.
 
     Returns:
         Stance flags, shape (T, F).
@@ -214,15 +326,39 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
         ContactInputError: malformed points, rate or axis.
     """
     p = _check(rel, fps, up)
-    cp = params or RELATIVE_CONTACT_PARAMS
-    stance = _detect(p, guessed_path(p, fps, up=up, window_s=window_s), fps, up, cp,
+    th = _thresholds(p, fps, up, params, rules, window_s)
+    stance = _detect(p, guessed_path(p, fps, up=up, window_s=window_s), fps, up, th,
                      horizontal=True)
-    return _fill_long_flights(stance, p, fps, up, cp)
+    return _fill_long_flights(stance, p, fps, up, th)
+
+
+def smoothed_path(root: ArrayLike, fps: float, *, up: int = 1,
+                  smooth_s: float = SMOOTH_S) -> FloatArray:
+    """A root path with its horizontal steps averaged over ``2 smooth_s`` (heights kept).
+
+    Args:
+        root: root positions [m], shape (T, 3).
+        fps: frame rate [1/s].
+        up: index of the vertical axis.
+        smooth_s: half-width of the running mean of the horizontal steps [s].
+
+    Returns:
+        Positions [m], shape (T, 3), starting where ``root`` starts.
+    """
+    r = np.asarray(root, dtype=np.float64)
+    horiz = [k for k in range(3) if k != up]
+    steps = uniform_filter1d(np.diff(r[:, horiz], axis=0), 2 * _frames(smooth_s, fps) + 1,
+                             axis=0, mode="nearest")
+    path = r.copy()
+    path[:, horiz] = r[0, horiz] + np.concatenate([np.zeros((1, 2)),
+                                                   np.cumsum(steps, axis=0)])
+    return path
 
 
 def refine_contacts(rel: ArrayLike, root: ArrayLike, fps: float, *, up: int = 1,
                     params: ContactParams | None = None,
-                    smooth_s: float = SMOOTH_S) -> BoolArray:
+                    smooth_s: float = SMOOTH_S,
+                    rules: ScaleRules | None = None) -> BoolArray:
     """Stance flags detected again along an estimated root path, its velocity smoothed.
 
     The detector sees the heights along the estimate (each footfall's ground, ballistic
@@ -235,8 +371,10 @@ def refine_contacts(rel: ArrayLike, root: ArrayLike, fps: float, *, up: int = 1,
         root: estimated root positions [m], shape (T, 3).
         fps: frame rate [1/s].
         up: index of the vertical axis.
-        params: thresholds; :data:`RELATIVE_CONTACT_PARAMS` when ``None``.
+        params: fixed thresholds; when ``None`` scaled to the clip
+            (:func:`relative_scales` with ``rules``).
         smooth_s: half-width of the running mean of the root's horizontal steps [s].
+        rules: the dimensionless rules of the scaled thresholds; defaults when ``None``.
 
     Returns:
         Stance flags, shape (T, F).
@@ -249,11 +387,6 @@ def refine_contacts(rel: ArrayLike, root: ArrayLike, fps: float, *, up: int = 1,
     if r.shape != (p.shape[0], 3) or not np.all(np.isfinite(r)):
         raise ContactInputError(f"root path must be finite with shape {(p.shape[0], 3)}, "
                                 f"got shape {r.shape}")
-    horiz = [k for k in range(3) if k != up]
-    steps = uniform_filter1d(np.diff(r[:, horiz], axis=0), 2 * _frames(smooth_s, fps) + 1,
-                             axis=0, mode="nearest")
-    path = r.copy()
-    path[:, horiz] = r[0, horiz] + np.concatenate([np.zeros((1, 2)),
-                                                   np.cumsum(steps, axis=0)])
-    cp = params or RELATIVE_CONTACT_PARAMS
-    return _fill_long_flights(_detect(p, path, fps, up, cp, horizontal=False), p, fps, up, cp)
+    path = smoothed_path(r, fps, up=up, smooth_s=smooth_s)
+    th = _thresholds(p, fps, up, params, rules, WINDOW_S)
+    return _fill_long_flights(_detect(p, path, fps, up, th, horizontal=False), p, fps, up, th)

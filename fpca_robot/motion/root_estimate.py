@@ -18,6 +18,13 @@ along the input's root (``contacts="input root"``) is kept for comparison.
 - Robot trajectories use the same estimate on the MuJoCo model's foot sites
   (:mod:`fpca_robot.robot.root_estimate`).
 
+Contact thresholds are not fixed metres and metres per second: they follow the clip's
+leg length, travel speed and frame rate (:mod:`fpca_robot.motion.contact_scales`), so the same rules
+serve a 0.7 m/s shuffle and a 10 m/s sprint at 30 fps. Each stance phase is reported
+with its sub-frame touch-down and lift-off and a confidence, and the frames where the
+contacts stay ambiguous are counted, with how far apart the root paths from the first
+and the final contacts are (:attr:`RootResult.ambiguity_root_m`).
+
 Metrics (:func:`root_metrics`): ``root_error_m_per_m`` is the mean over frames of the
 horizontal distance between the estimated and the true root, both starting at the true
 first position, divided by the true root's horizontal path length; ``max_root_error_m``
@@ -34,14 +41,17 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from fpca_robot.motion.contact_phases import StancePhase, ambiguous_frames, stance_phases
+from fpca_robot.motion.contact_scales import ScaleRules, contact_scales
 from fpca_robot.motion.contacts import ContactParams, detect_foot_contacts, runs
 from fpca_robot.motion.kinematics import global_transforms, to_y_up_metres
 from fpca_robot.motion.motion import Motion
 from fpca_robot.motion.relative_contacts import (
-    RELATIVE_CONTACT_PARAMS,
     guessed_path,
     pelvis_relative_contacts,
     refine_contacts,
+    smoothed_path,
+    thresholds,
 )
 from fpca_robot.motion.root import (
     RootEstimate,
@@ -60,6 +70,7 @@ __all__ = [
     "ROLL_RADII",
     "ROOT_CONTACT_PARAMS",
     "RootResult",
+    "WORLD_SCALE_RULES",
     "estimate_from_points",
     "estimate_motion_root",
     "human_foot_points",
@@ -71,8 +82,14 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 ROOT_CONTACT_PARAMS = ContactParams(speed_on=0.3, speed_off=0.5)
-"""Contact thresholds for root estimation: stricter speeds than the detector's defaults,
-so that a foot still sliding at touch-down or pushing off is not yet (no longer) pinned."""
+"""Fixed contact thresholds on world foot paths of a walk: stricter speeds than the
+detector's defaults, so that a foot still sliding at touch-down or pushing off is not yet
+(no longer) pinned. The default is :data:`WORLD_SCALE_RULES` instead."""
+
+WORLD_SCALE_RULES = ScaleRules(froude_on=0.1, travel_on=0.08)
+"""Scaled thresholds (:mod:`fpca_robot.motion.contact_scales`) on world foot paths along a known
+root: the stance foot is still there up to the mocap's noise and its roll, so the still speed
+is about 0.6 times that along a guessed path (0.3 m/s for a 0.8 m leg walking)."""
 
 HUMAN_ROLL_RADIUS_M = 0.03
 """Height of a human foot's lowest joint (the toe joint) above the sole when the foot is
@@ -110,6 +127,13 @@ class RootResult:
         fps: frame rate [1/s].
         contacts_from: where the contacts were detected (:data:`ContactSource`):
             ``"pelvis-relative"``, ``"input root"`` or ``"baseline"``.
+        phases: every stance phase with its sub-frame touch-down and lift-off and its
+            confidence (:func:`fpca_robot.motion.contact_phases.stance_phases`).
+        ambiguous: per frame and foot, whether the stance flag was ambiguous (only the
+            hysteresis decided, or the two detection passes disagree), shape (T, 2).
+        ambiguity_root_m: how far apart [m] (largest horizontal distance) the root paths
+            from the first and the final contacts are: what the ambiguous contacts can
+            cost; 0 for a single detection pass.
     """
 
     estimate: RootEstimate
@@ -119,6 +143,9 @@ class RootResult:
     up: int
     fps: float
     contacts_from: str = "pelvis-relative"
+    phases: tuple[StancePhase, ...] = ()
+    ambiguous: NDArray[np.bool_] | None = None
+    ambiguity_root_m: float = 0.0
 
     @property
     def root(self) -> FloatArray:
@@ -140,7 +167,26 @@ class RootResult:
         out["flights"] = sum(1 for _, _, on in runs(self.stance.any(axis=1)) if not on)
         out["footfalls"] = {name: [fr for fr, f, _ in self.estimate.footfalls if f == k]
                             for k, name in enumerate(_FEET)}
+        out["feet"] = {name: self._foot_report(k) for k, name in enumerate(_FEET)}
+        amb = (np.zeros(self.stance.shape, dtype=bool) if self.ambiguous is None
+               else self.ambiguous)
+        out["contact_ambiguity"] = {"frames": int(amb.any(axis=1).sum()),
+                                    "fraction": float(amb.any(axis=1).mean()),
+                                    "root_m": float(self.ambiguity_root_m)}
         return out
+
+    def _foot_report(self, foot: int) -> dict[str, Any]:
+        """Stance phases, flights taken off from, sub-frame events and confidences."""
+        mine = [p for p in self.phases if p.foot == foot]
+        takeoffs = sum(1 for fl in self.estimate.flights
+                       if self.stance[fl.takeoff, foot] and fl.takeoff > 0)
+        return {"stance_phases": len(mine), "flights": takeoffs,
+                "touchdowns": [None if p.touchdown is None else round(p.touchdown, 3)
+                               for p in mine],
+                "liftoffs": [None if p.liftoff is None else round(p.liftoff, 3)
+                             for p in mine],
+                "confidence": [round(p.confidence, 3) for p in mine],
+                "ambiguous_frames": int(sum(p.ambiguous for p in mine))}
 
 
 def root_metrics(estimate: FloatArray, truth: FloatArray, up: int) -> dict[str, Any]:
@@ -221,7 +267,8 @@ CONTACT_SOURCES: tuple[str, ...] = ("pelvis-relative", "input root", "baseline")
 def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: int,
               true_root: FloatArray | None, params: RootParams | None,
               contact_params: ContactParams | None, contacts: str,
-              rotations: FloatArray | None = None, roll_radius: float = 0.0) -> RootResult:
+              rotations: FloatArray | None = None, roll_radius: float = 0.0,
+              rules: ScaleRules | None = None) -> RootResult:
     """Root estimate from foot points relative to the pelvis (human or robot).
 
     Args:
@@ -232,10 +279,11 @@ def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: i
         up: index of the vertical axis (1 Y up, 2 Z up).
         true_root: the input's own pelvis path [m], shape (T, 3), or ``None``.
         params: estimator parameters; defaults when ``None``.
-        contact_params: contact thresholds; ``None`` for the contact source's default.
+        contact_params: fixed contact thresholds; ``None`` scales them to the clip.
         contacts: where stance is detected (:data:`ContactSource`).
         rotations: foot orientations, shape (T, 2, 3, 3), for rolling feet; ``None`` pins.
         roll_radius: height of the lowest foot point above the sole [m] when rolling.
+        rules: the scaling rules of the contact thresholds; the defaults when ``None``.
     """
     if contacts not in CONTACT_SOURCES:
         raise RootInputError(f"contact source {contacts!r}: expected one of "
@@ -246,49 +294,73 @@ def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: i
         return estimate_root(rel, stance, fps, up=up, initial=initial, params=params,
                              offsets=offsets, rotations=rotations)
 
-    def detect(path: FloatArray, cp: ContactParams) -> NDArray[np.bool_]:
+    def detect(path: FloatArray, cp: ContactParams | None
+               ) -> tuple[NDArray[np.bool_], tuple[ContactParams, FloatArray | None]]:
         world = rel + path[:, None, None, :]
+        scale = None
+        if cp is None:
+            horiz = [k for k in range(3) if k != up]
+            speed = np.linalg.norm(np.gradient(path[:, horiz], axis=0), axis=1) * fps
+            sc = contact_scales(rel, speed, fps, up=up, rules=WORLD_SCALE_RULES)
+            cp, scale = sc.params, sc.speed_scale
         return np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, 1], fps, up=up,
-                                              params=cp).stance for f in range(2)], axis=1)
+                                              params=cp, speed_scale=scale).stance
+                         for f in range(2)], axis=1), (cp, scale)
 
+    first: NDArray[np.bool_] | None = None
+    ambiguity = 0.0
     if contacts == "pelvis-relative":
-        cp = contact_params or RELATIVE_CONTACT_PARAMS
-        stance = pelvis_relative_contacts(rel, fps, up=up, params=cp)
-        if stance.any():
-            stance = refine_contacts(rel, run(stance).root, fps, up=up, params=cp)
+        stance = pelvis_relative_contacts(rel, fps, up=up, params=contact_params,
+                                          rules=rules)
+        th = thresholds(rel, fps, up=up, params=contact_params, rules=rules)
         path = guessed_path(rel, fps, up=up)
+        if stance.any():
+            first = stance
+            first_root = run(first).root
+            path = smoothed_path(first_root, fps, up=up)
+            stance = refine_contacts(rel, first_root, fps, up=up, params=contact_params,
+                                     rules=rules)
     elif contacts == "input root":
         if true_root is None:
             raise RootInputError("contacts from the input root asked for, but the input "
                                  "has no root path")
         path = true_root
-        stance = detect(path, contact_params or ROOT_CONTACT_PARAMS)
+        stance, th = detect(path, contact_params)
     else:
         path = lowest_point_root(rel, up=up)
         path[:, up] -= rel[0, ..., up].min()
-        stance = detect(path, contact_params or ROOT_CONTACT_PARAMS)
+        stance, th = detect(path, contact_params)
     est = run(stance)
+    world = rel + path[:, None, None, :]
+    if first is not None:
+        horiz = [k for k in range(3) if k != up]
+        ambiguity = float(np.linalg.norm((first_root - est.root)[:, horiz], axis=1).max())
+    phases = tuple(stance_phases(world, stance, fps, th[0], th[1], first))
+    amb = ambiguous_frames(world, stance, fps, th[0], th[1], first)
     return RootResult(est, rel + est.root[:, None, None, :], stance, true_root, up, fps,
-                      contacts)
+                      contacts, phases, amb, ambiguity)
 
 
 def estimate_motion_root(motion: Motion, *, params: RootParams | None = None,
                          contact_params: ContactParams | None = None,
                          roll_radius: float | Literal["convention"] | None = "convention",
-                         contacts: ContactSource = "pelvis-relative") -> RootResult:
+                         contacts: ContactSource = "pelvis-relative",
+                         contact_rules: ScaleRules | None = None) -> RootResult:
     """Rebuild a human motion's root path from its foot contacts.
 
     Args:
         motion: the motion (its root path is the ground truth of the metrics).
         params: estimator parameters; defaults when ``None``.
-        contact_params: contact thresholds; when ``None``,
-            :data:`fpca_robot.motion.relative_contacts.RELATIVE_CONTACT_PARAMS` for pelvis-relative
-            contacts, else :data:`ROOT_CONTACT_PARAMS`.
+        contact_params: fixed contact thresholds; when ``None`` they are scaled to the
+            clip's leg length, speed and frame rate (:mod:`fpca_robot.motion.contact_scales`; on
+            world paths with :data:`WORLD_SCALE_RULES`).
         roll_radius: height of the toe joint above the sole [m] (the feet roll, see
             :data:`HUMAN_ROLL_RADIUS_M`); ``None`` pins the lowest foot joint instead;
             ``"convention"`` takes the skeleton's default from :data:`ROLL_RADII`.
         contacts: where stance is detected (:data:`ContactSource`); by default from the
             feet's motion relative to the pelvis, so the motion's root path is not used.
+        contact_rules: the dimensionless rules of the scaled pelvis-relative thresholds
+            (:class:`fpca_robot.motion.contact_scales.ScaleRules`); defaults when ``None``.
 
     Returns:
         The estimate, in metres, Y up, starting at the motion's first pelvis position.
@@ -304,12 +376,13 @@ def estimate_motion_root(motion: Motion, *, params: RootParams | None = None,
         roll_radius = ROLL_RADII.get(conv, HUMAN_ROLL_RADIUS_M)
     if roll_radius is None:
         return estimate_from_points(rel, pelvis[0], motion.fps, 1, pelvis, params, contact_params,
-                         contacts)
+                         contacts, rules=contact_rules)
     if isinstance(roll_radius, str) or not (np.isfinite(roll_radius) and roll_radius >= 0):
         raise RootInputError(f"roll radius {roll_radius!r}: expected a non-negative number "
                              "of metres")
     return estimate_from_points(rel, pelvis[0], motion.fps, 1, pelvis, params, contact_params,
-                     contacts, rotations=human_foot_rotations(motion), roll_radius=roll_radius)
+                     contacts, rotations=human_foot_rotations(motion), roll_radius=roll_radius,
+                     rules=contact_rules)
 
 
 def _file_frame(points_m: FloatArray, motion: Motion) -> FloatArray:

@@ -90,9 +90,8 @@ def estimate_trajectory_root(traj: Trajectory, model: Any, *,
         traj: the trajectory.
         model: the compiled MuJoCo model of the robot.
         params: estimator parameters; defaults when ``None``.
-        contact_params: contact thresholds; when ``None``,
-            :data:`fpca_robot.motion.relative_contacts.RELATIVE_CONTACT_PARAMS` for pelvis-relative
-            contacts, else :data:`ROOT_CONTACT_PARAMS`.
+        contact_params: fixed contact thresholds; when ``None`` they are scaled to the
+            clip's leg length, speed and frame rate (:mod:`fpca_robot.motion.contact_scales`).
         progress: progress callback (frames done), for a progress bar.
         contacts: where stance is detected (:data:`ContactSource`); ``"input root"``
             needs ``root_pos``.

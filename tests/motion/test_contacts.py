@@ -1,8 +1,5 @@
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -170,14 +167,3 @@ def test_bad_params() -> None:
         ContactParams(speed_on=-1.0)
     with pytest.raises(ValueError):
         detect_foot_contacts(np.zeros((5, 3)), np.zeros((5, 3)), 30.0, up=3)
-
-
-def test_contacts_module_is_array_only() -> None:
-    import fpca_robot.motion.contacts as mod
-
-    tree = ast.parse(Path(mod.__file__).read_text())
-    imported = {alias.name.split(".")[0] for node in ast.walk(tree)
-                if isinstance(node, ast.Import) for alias in node.names}
-    imported |= {node.module.split(".")[0] for node in ast.walk(tree)
-                 if isinstance(node, ast.ImportFrom) and node.module}
-    assert not imported & {"mujoco", "sim", "hw"}

@@ -450,20 +450,20 @@ def _baseline(path: Path) -> float:
 def test_bandai_runs_under_8_cm_per_m(bandai_dir: Path, clip: str) -> None:
     path = bandai_dir / f"dataset-2_run_normal_{clip}.bvh"
     err = _error(path)
-    assert err < 0.04  # 0.6-2.6 cm/m on the ten Bandai runs, contacts without the root
+    assert err < 0.04  # 0.4-1.5 cm/m on the ten Bandai runs, contacts without the root
     assert err < _baseline(path) / 5  # the baseline has no flight phases
-    # contacts detected along the true root: 0.3-1.1 cm/m
+    # contacts detected along the true root: 0.3-1.0 cm/m
     assert _error(path, contacts="input root") < 0.02
 
 
 @pytest.mark.parametrize("clip", ["001", "007", "012", "020"])
 def test_bandai_normal_walks_under_1_cm_per_m(bandai_dir: Path, clip: str) -> None:
     # Pinning the lowest foot joint falls about 2 % of the distance short (the joints
-    # travel while their feet roll: 0.7-1.3 cm/m); rolling feet measure 0.06-0.18 cm/m on
+    # travel while their feet roll: 0.8-1.5 cm/m); rolling feet measure 0.05-0.16 cm/m on
     # the 24 normal walks.
     path = bandai_dir / f"dataset-2_walk_normal_{clip}.bvh"
     err = _error(path)
-    assert err < 0.005  # 0.04-0.18 cm/m on the 24 walks; 0.06-0.18 with the true root
+    assert err < 0.005  # 0.05-0.16 cm/m on the 24 walks; 0.06-0.19 with the true root
     assert err < _error(path, roll_radius=None) / 3
     assert err < _baseline(path) / 3
 
@@ -520,7 +520,7 @@ def test_bad_contact_source_is_named(bandai_dir: Path) -> None:
 def test_cmu_walk(cmu_dir: Path) -> None:
     result = estimate_motion_root(read_bvh(cmu_dir / "131_01.bvh"))
     m = result.metrics()
-    assert m["root_error_m_per_m"] < 0.03  # 1.7 cm/m; 1.8 with contacts along the root
+    assert m["root_error_m_per_m"] < 0.03  # 1.8 cm/m; 1.3 with contacts along the root
     assert 0.4 < m["stance_fraction"]["left"] < 0.95
 
 
@@ -604,6 +604,23 @@ def test_cli_json_on_a_clip(bandai_dir: Path, tmp_path: Path,
     assert 0 < report["root_error_m_per_m"] < 0.08
     assert report["flight_frames"] > 10
     assert set(report["stance_fraction"]) == {"left", "right"}
+    feet = report["feet"]
+    assert set(feet) == {"left", "right"}
+    for foot in feet.values():
+        n = foot["stance_phases"]
+        assert n >= 2 and len(foot["confidence"]) == len(foot["touchdowns"]) == n
+        assert all(0.0 <= c <= 1.0 for c in foot["confidence"])
+        inner = [t for t in foot["touchdowns"] if t is not None]
+        assert inner == sorted(inner)
+        # each sub-frame touch-down lies in the frame step before a footfall frame
+        side = "left" if foot is feet["left"] else "right"
+        for t, frame in zip(inner, report["footfalls"][side], strict=False):
+            assert frame - 1 <= t <= frame
+    # every flight took off from one foot or both
+    assert feet["left"]["flights"] + feet["right"]["flights"] >= report["flights"] - 1
+    amb = report["contact_ambiguity"]
+    assert 0 <= amb["frames"] <= report["frames"] and 0.0 <= amb["fraction"] <= 1.0
+    assert amb["root_m"] >= 0.0
     fixed = read_bvh(out)
     assert fixed.n_frames == report["frames"]
 
