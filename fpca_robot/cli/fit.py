@@ -153,6 +153,7 @@ def run_fit(args: argparse.Namespace) -> int:
     """Load the clips (with a progress bar), fit, save."""
     from tqdm import tqdm
 
+    from fpca_robot.model.motion_file import save_model
     from fpca_robot.model.motion_model import MotionModel
     from fpca_robot.motion.bvh import read_bvh
 
@@ -166,7 +167,7 @@ def run_fit(args: argparse.Namespace) -> int:
                             pose_energy=args.pose_energy, beta=args.beta, dtw=not args.no_dtw,
                             dtw_window=args.dtw_window, smoothing=args.smoothing,
                             cycles=args.cycles)
-    model.save(args.output)
+    save_model(model, args.output)
     info = model.info()
     if args.json:
         print(json.dumps(info, indent=2))
@@ -210,9 +211,9 @@ def info_table(info: dict[str, Any]) -> str:
 
 def run_info(args: argparse.Namespace) -> int:
     """Print a model's summary."""
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
 
-    info = MotionModel.load(args.model).info()
+    info = load_model(args.model).info()
     print(json.dumps(info, indent=2) if args.json else info_table(info))
     return 0
 
@@ -315,10 +316,10 @@ def synthesize(args: argparse.Namespace) -> SynthResult:
     import numpy as np
 
     from fpca_robot.errors import SynthesisError
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
     from fpca_robot.model.synthesis import Synthesizer
 
-    syn = Synthesizer(MotionModel.load(args.model))
+    syn = Synthesizer(load_model(args.model))
     report: dict[str, Any] = {"model": args.model, "fps": args.fps}
     if args.to_clip is not None and args.from_clip is None:
         raise SynthesisError("--to needs --from")

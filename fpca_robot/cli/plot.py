@@ -170,7 +170,7 @@ def write_model_figures(model: MotionModel, out_dir: str | Path, *,
 
 def run_plot(args: argparse.Namespace) -> int:
     """Load the model and write its figures."""
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
     from fpca_robot.model.plots import PlotError
 
     dims = None
@@ -183,7 +183,7 @@ def run_plot(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise PlotError(f"{out}: exists and is not a folder; -o takes the folder for the PNGs")
-    model = MotionModel.load(args.model)
+    model = load_model(args.model)
     written = write_model_figures(model, out, dims=dims, n_components=args.components)
     skipped = [k for k in FIGURES if k not in written]
     if args.json:

@@ -139,14 +139,14 @@ def run_robot_synth(args: argparse.Namespace) -> int:
     """Synthesize a robot trajectory from a robot model (``robot-synth``, ``synth --robot``)."""
     from fpca_robot.errors import SynthesisError
     from fpca_robot.model.limits_qp import respect_limits
-    from fpca_robot.model.robot_model import RobotMotionModel
+    from fpca_robot.model.robot_file import load_robot_model
     from fpca_robot.robot.config import load_robot
     from fpca_robot.robot.trajectory import Trajectory, save_trajectory
 
     if Path(args.output).suffix.lower() != ".npz":
         raise SynthesisError(f"output {args.output}: a robot trajectory is written as .npz")
     robot = load_robot(args.robot or "op3")
-    model = RobotMotionModel.load(args.model)
+    model = load_robot_model(args.model)
     lo, hi, vel = _limits_in_model_order(robot, model, args.model)
     alpha, mode = _alpha(args, model)
     duration = model.mean_duration if args.duration is None else float(args.duration)
@@ -195,6 +195,7 @@ def run_robot_fit(args: argparse.Namespace) -> int:
     """Load the trajectories, fit, save, report."""
     from tqdm import tqdm
 
+    from fpca_robot.model.robot_file import save_robot_model
     from fpca_robot.model.robot_model import RobotMotionModel
     from fpca_robot.robot.config import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
@@ -212,7 +213,7 @@ def run_robot_fit(args: argparse.Namespace) -> int:
         n_samples=args.samples, pose_dims=args.pose_dims, pose_energy=args.pose_energy,
         beta=args.beta, n_components=args.components, dtw=args.dtw,
         dtw_window=args.dtw_window, smoothing=args.smoothing)
-    model.save(args.output)
+    save_robot_model(model, args.output)
     info = {**model.info(), "output": str(args.output)}
     if args.json:
         print(json.dumps(info, indent=2))

@@ -211,11 +211,12 @@ def step_data(state: DemoState) -> None:
 
 def step_fit(state: DemoState) -> None:
     """Fit the motion model and write ``model.npz``."""
+    from fpca_robot.model.motion_file import save_model
     from fpca_robot.model.motion_model import MotionModel
 
     state.model = MotionModel.fit(state.motions)
     path = state.path("model.npz")
-    state.model.save(str(path))
+    save_model(state.model, path)
     state.wrote("model", path)
     info = state.model.info()
     state.summary["model"] = {

@@ -12,7 +12,7 @@ import os
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,9 +22,7 @@ from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fileio import save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
-
-if TYPE_CHECKING:
-    from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.model.motion_model import MotionModel
 
 __all__ = ["FORMAT", "VERSION", "check_shapes", "fpca_arrays", "fpca_fields", "load_model",
            "model_fields", "read_npz", "save_model"]
@@ -166,8 +164,6 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
         ModelFileError: missing, corrupt, truncated, foreign (no or another ``format``),
             another version, or arrays that disagree.
     """
-    from fpca_robot.model.motion_model import MotionModel
-
     name = os.fspath(path)
     data = read_npz(name)
     fmt = str(data["format"]) if "format" in data and data["format"].ndim == 0 else None

@@ -2,11 +2,12 @@
 
 :meth:`MotionModel.fit` runs the method's pipeline (``../shared/design/method.md``):
 features (:mod:`fpca_robot.model.features`), DTW alignment to the medoid clip
-(:mod:`fpca_robot.fda.dtw`), resampling to ``s`` frames (:mod:`fpca_robot.fda.resample`), pose PCA
-(:mod:`fpca_robot.fda.posepca`), a basis fit per reduced dimension (:mod:`fpca_robot.fda.basis`) and
-multivariate functional PCA (:mod:`fpca_robot.fda.fpca`). The fitted model holds only arrays, so
-it saves to an ``.npz`` without pickles (:mod:`fpca_robot.model.motion_file`) and synthesizes
-without the clips (:mod:`fpca_robot.model.synthesis`).
+(:mod:`fpca_robot.fda.dtw`), resampling to ``s`` frames (:mod:`fpca_robot.fda.resample`),
+pose PCA (:mod:`fpca_robot.fda.posepca`), a basis fit per reduced dimension
+(:mod:`fpca_robot.fda.basis`) and multivariate functional PCA (:mod:`fpca_robot.fda.fpca`).
+The fitted model holds only arrays, so it saves to an ``.npz`` without pickles
+(:func:`fpca_robot.model.motion_file.save_model`; the file module knows the model, the
+model not the file) and synthesizes without the clips (:mod:`fpca_robot.model.synthesis`).
 """
 
 from __future__ import annotations
@@ -298,23 +299,6 @@ class MotionModel:
             "durations_s": [float(d) for d in self.durations],
             "mean_speed_m_per_s": float(self.speeds.mean() * self.spec.skeleton.unit_m),
         }
-
-    def save(self, path: str) -> None:
-        """Write the model to ``path`` (``.npz``, no pickles, atomic)."""
-        from fpca_robot.model.motion_file import save_model
-
-        save_model(self, path)
-
-    @classmethod
-    def load(cls, path: str) -> MotionModel:
-        """Read a model written by :meth:`save`.
-
-        Raises:
-            ModelFileError: the file is missing, corrupt, truncated or not a model.
-        """
-        from fpca_robot.model.motion_file import load_model
-
-        return load_model(path)
 
 
 def _blas_single_thread() -> contextlib.AbstractContextManager[Any]:

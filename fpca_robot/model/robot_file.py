@@ -10,7 +10,7 @@ model file (format ``"fpca-robot-model"``) is recognised and refused by name.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,9 +25,7 @@ from fpca_robot.model.motion_file import (
     model_fields,
     read_npz,
 )
-
-if TYPE_CHECKING:
-    from fpca_robot.model.robot_model import RobotMotionModel
+from fpca_robot.model.robot_model import RobotMotionModel
 
 __all__ = ["FORMAT", "VERSION", "load_robot_model", "read_format", "save_robot_model"]
 
@@ -90,8 +88,6 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
             including a human-motion model), another version, or arrays that disagree
             (the message names the file and the field).
     """
-    from fpca_robot.model.robot_model import RobotMotionModel
-
     name = os.fspath(path)
     data = read_npz(name, "robot model")
     _check_format(name, data)

@@ -405,20 +405,3 @@ class RobotMotionModel:
             "durations_s": [float(d) for d in self.durations],
             "mean_duration_s": self.mean_duration,
         }
-
-    def save(self, path: str) -> None:
-        """Write the model to ``path`` (``.npz``, no pickles, atomic)."""
-        from fpca_robot.model.robot_file import save_robot_model
-
-        save_robot_model(self, path)
-
-    @classmethod
-    def load(cls, path: str) -> RobotMotionModel:
-        """Read a model written by :meth:`save`.
-
-        Raises:
-            ModelFileError: the file is missing, corrupt, foreign or inconsistent.
-        """
-        from fpca_robot.model.robot_file import load_robot_model
-
-        return load_robot_model(path)

@@ -142,9 +142,9 @@ def load_setup(model_path: str, robot: str, options: SweepOptions) -> SweepSetup
                          "and > 0")
     config = load_robot(robot)
     if _model_format(model_path) == ROBOT_FORMAT:
-        from fpca_robot.model.robot_model import RobotMotionModel
+        from fpca_robot.model.robot_file import load_robot_model
 
-        rmodel = RobotMotionModel.load(model_path)
+        rmodel = load_robot_model(model_path)
         if set(rmodel.joint_names) != set(config.joint_names):
             raise SweepError(f"{model_path}: the model's joints {list(rmodel.joint_names)} "
                              f"are not the joints of robot {config.name!r} "
@@ -156,10 +156,10 @@ def load_setup(model_path: str, robot: str, options: SweepOptions) -> SweepSetup
     if options.respect_limits:
         raise SweepError(f"{model_path}: --respect-limits needs a robot model (from "
                          "'fpca-robot robot-fit'); a human model is retargeted instead")
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
     from fpca_robot.model.synthesis import Synthesizer
 
-    model = MotionModel.load(model_path)
+    model = load_model(model_path)
     std = np.sqrt(np.clip(model.eigenvalues[:model.n_components], 0.0, None))
     return SweepSetup("human", model, config, std, synthesizer=Synthesizer(model))
 

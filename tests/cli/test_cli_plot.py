@@ -11,6 +11,7 @@ import pytest
 
 from fpca_robot.cli import main
 from fpca_robot.cli.plot import FIGURES, family_label, model_curves, sample_grid
+from fpca_robot.model.motion_file import load_model, save_model
 from fpca_robot.model.motion_model import MotionModel
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -21,7 +22,7 @@ def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fpca_robot.demo.family import generate_family
 
     path = tmp_path_factory.mktemp("plot") / "model.npz"
-    MotionModel.fit(generate_family(clips_per_family=2, seed=4)).save(str(path))
+    save_model(MotionModel.fit(generate_family(clips_per_family=2, seed=4)), path)
     return path
 
 
@@ -56,7 +57,7 @@ def test_dims_choose_the_columns_of_the_eigenfunction_figure(model_path: Path,
 
 
 def test_curves_come_from_the_basis_and_coefficients(model_path: Path) -> None:
-    model = MotionModel.load(str(model_path))
+    model = load_model(model_path)
     t, mean, comps = model_curves(model, n=101)
     assert mean.shape == (101, model.pose_dims)
     assert comps.shape == (model.n_components, 101, model.pose_dims)

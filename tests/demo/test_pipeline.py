@@ -52,14 +52,14 @@ def assert_no_partial_files(out: Path) -> None:
 
 def check_file(out: Path, rel: str) -> None:
     """Open a demo file with the project's reader for its kind."""
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
     from fpca_robot.motion.bvh import read_bvh
     from fpca_robot.robot.trajectory import load_trajectory
 
     path = out / rel
     assert path.is_file(), rel
     if rel == "model.npz":
-        assert MotionModel.load(str(path)).n_components >= 2
+        assert load_model(path).n_components >= 2
     elif rel.endswith(".npz"):
         traj = load_trajectory(path)
         assert traj.n_frames > 10 and traj.root_pos is not None
@@ -131,10 +131,10 @@ def test_stats_json_says_how_each_stream_ended(demo: tuple[Path, dict[str, Any]]
 
 
 def test_transition_runs_from_the_walk_to_the_jog(demo: tuple[Path, dict[str, Any]]) -> None:
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
 
     out, summary = demo
-    model = MotionModel.load(str(out / "model.npz"))
+    model = load_model(out / "model.npz")
     syn = summary["synthesis"]["walk_to_jog"]
     names = list(model.clip_names)
     np.testing.assert_allclose(syn["alpha_from"], model.scores[names.index("walk_000")])
@@ -145,10 +145,10 @@ def test_transition_runs_from_the_walk_to_the_jog(demo: tuple[Path, dict[str, An
 def test_stair_step_alpha_is_pinv_delta_p(demo: tuple[Path, dict[str, Any]]) -> None:
     """The stair step's coefficients solve eq. 13 for the upstairs clip's key pose."""
     from fpca_robot.demo.family import generate_clip
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
 
     out, summary = demo
-    model = MotionModel.load(str(out / "model.npz"))
+    model = load_model(out / "model.npz")
     key = summary["synthesis"]["stair_step"]
     clip = generate_clip("upstairs", seed=0, clip_index=0, fps=60.0)
     p = model.pose.transform(model.spec.transform(clip).features[key["key_frame"]])

@@ -26,6 +26,7 @@ from fpca_robot.errors import InfeasibleMotionError, SynthesisError
 from fpca_robot.model import limits_qp
 from fpca_robot.model.limit_constraints import build_constraints
 from fpca_robot.model.limits_qp import respect_limits
+from fpca_robot.model.robot_file import save_robot_model
 from fpca_robot.model.robot_model import RobotMotionModel
 from fpca_robot.retarget import retarget
 from fpca_robot.robot.config import load_robot
@@ -223,7 +224,7 @@ def test_constraint_rows_match_the_synthesized_motion(model: RobotMotionModel) -
 @pytest.fixture()
 def model_file(model: RobotMotionModel, tmp_path: Path) -> Path:
     path = tmp_path / "walk_robot.npz"
-    model.save(str(path))
+    save_robot_model(model, path)
     return path
 
 
@@ -302,12 +303,12 @@ def test_model_joint_order_differs_from_robot(model: RobotMotionModel, tmp_path:
                                   pose_components=model.pose_components[::-1],
                                   reference=model.reference[:, ::-1])
     path = tmp_path / "flipped.npz"
-    flipped.save(str(path))
+    save_robot_model(flipped, path)
     coef = ",".join(str(v) for v in 5 * model.stddevs * np.array([1, -1, 1, -1]))
     outs = []
     for k, src in enumerate((path, tmp_path / "orig.npz")):
         if k == 1:
-            model.save(str(src))
+            save_robot_model(model, src)
         out = tmp_path / f"t{k}.npz"
         assert main(["robot-synth", str(src), f"--coef={coef}", "--respect-limits", "-o",
                      str(out), "--json"]) == 0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fpca_robot.errors import FitError, ModelFileError
-from fpca_robot.model.motion_file import model_arrays
+from fpca_robot.model.motion_file import load_model, model_arrays, save_model
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.motion import Motion
@@ -55,8 +55,8 @@ def test_no_dtw_and_bspline_and_energy_options(walks: list[Motion]) -> None:
 
 def test_save_load_round_trip_is_exact(model: MotionModel, tmp_path: Path) -> None:
     path = tmp_path / "m.npz"
-    model.save(str(path))
-    back = MotionModel.load(str(path))
+    save_model(model, path)
+    back = load_model(path)
     a, b = model_arrays(model), model_arrays(back)
     assert sorted(a) == sorted(b)
     for key in a:
@@ -69,32 +69,32 @@ def test_save_load_round_trip_is_exact(model: MotionModel, tmp_path: Path) -> No
 
 def test_missing_corrupt_truncated_foreign_files(model: MotionModel, tmp_path: Path) -> None:
     with pytest.raises(ModelFileError, match="no such model file"):
-        MotionModel.load(str(tmp_path / "absent.npz"))
+        load_model(tmp_path / "absent.npz")
     good = tmp_path / "good.npz"
-    model.save(str(good))
+    save_model(model, good)
     raw = good.read_bytes()
     trunc = tmp_path / "trunc.npz"
     trunc.write_bytes(raw[: len(raw) // 2])
     with pytest.raises(ModelFileError, match="trunc.npz"):
-        MotionModel.load(str(trunc))
+        load_model(trunc)
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"this is not a zip file at all" * 10)
     with pytest.raises(ModelFileError, match="garbage.npz"):
-        MotionModel.load(str(garbage))
+        load_model(garbage)
     foreign = tmp_path / "foreign.npz"
     np.savez(foreign, t=np.zeros(3), q=np.zeros((3, 2)))
     with pytest.raises(ModelFileError, match="not an fpca-robot model"):
-        MotionModel.load(str(foreign))
+        load_model(foreign)
     single = tmp_path / "single.npy"
     np.save(single, np.zeros(3))
     with pytest.raises(ModelFileError, match="single .npy array"):
-        MotionModel.load(str(single))
+        load_model(single)
     with pytest.raises(ModelFileError, match="folder"):
-        MotionModel.load(str(tmp_path))
+        load_model(tmp_path)
     pickled = tmp_path / "pickled.npz"
     np.savez(pickled, format=np.array([{"a": 1}], dtype=object))
     with pytest.raises(ModelFileError, match="pickled.npz"):
-        MotionModel.load(str(pickled))
+        load_model(pickled)
     arrays = model_arrays(model)
     for key, value, match in (("fpca_scores", arrays["fpca_scores"][:, :1], "shape"),
                               ("version", np.asarray(99), "version 99"),
@@ -107,7 +107,7 @@ def test_missing_corrupt_truncated_foreign_files(model: MotionModel, tmp_path: P
         path = tmp_path / f"bad_{key}.npz"
         np.savez(path, **bad)
         with pytest.raises(ModelFileError, match=match):
-            MotionModel.load(str(path))
+            load_model(path)
     # A member whose bytes are damaged inside an intact zip directory.
     damaged = tmp_path / "damaged.npz"
     with zipfile.ZipFile(good) as zin, zipfile.ZipFile(damaged, "w") as zout:
@@ -117,7 +117,7 @@ def test_missing_corrupt_truncated_foreign_files(model: MotionModel, tmp_path: P
                 data = data[:40]
             zout.writestr(item, data)
     with pytest.raises(ModelFileError, match="damaged.npz"):
-        MotionModel.load(str(damaged))
+        load_model(damaged)
 
 
 def test_bad_input_names_the_clip(walks: list[Motion], cmu_dir: Path) -> None:

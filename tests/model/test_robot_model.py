@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from fpca_robot.cli import main
 from fpca_robot.demo.family import generate_family
 from fpca_robot.errors import FitError, ModelFileError, SynthesisError
+from fpca_robot.model.robot_file import load_robot_model, save_robot_model
 from fpca_robot.model.robot_model import RobotMotionModel, clip_duration
 from fpca_robot.retarget import retarget
 from fpca_robot.robot.config import load_robot
@@ -158,8 +159,8 @@ def test_synthesis_errors(model: RobotMotionModel) -> None:
 
 def test_save_load_round_trip(pose_model: RobotMotionModel, tmp_path: Path) -> None:
     path = tmp_path / "robot_model.npz"
-    pose_model.save(str(path))
-    back = RobotMotionModel.load(str(path))
+    save_robot_model(pose_model, path)
+    back = load_robot_model(path)
     assert back.joint_names == pose_model.joint_names
     assert back.basis == pose_model.basis
     assert back.clip_names == pose_model.clip_names
@@ -188,25 +189,25 @@ def _rewrite(src: Path, dst: Path, **changes: object) -> None:
 def test_foreign_and_corrupt_files(model: RobotMotionModel, walks: list[Trajectory],
                                    tmp_path: Path) -> None:
     good = tmp_path / "m.npz"
-    model.save(str(good))
+    save_robot_model(model, good)
     traj = tmp_path / "traj.npz"
     save_trajectory(traj, walks[0])
     with pytest.raises(ModelFileError, match=r"traj\.npz: not an fpca-robot robot model"):
-        RobotMotionModel.load(str(traj))
+        load_robot_model(traj)
     human = tmp_path / "human.npz"
     np.savez(human, format=np.asarray("fpca-robot-model"), version=np.asarray(1))
     with pytest.raises(ModelFileError, match="human-motion model.*robot-fit"):
-        RobotMotionModel.load(str(human))
+        load_robot_model(human)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"PK\x03\x04 not a zip at all")
     with pytest.raises(ModelFileError, match="junk.npz: not a readable"):
-        RobotMotionModel.load(str(junk))
+        load_robot_model(junk)
     cut = tmp_path / "cut.npz"
     cut.write_bytes(good.read_bytes()[:300])
     with pytest.raises(ModelFileError, match="cut.npz"):
-        RobotMotionModel.load(str(cut))
+        load_robot_model(cut)
     with pytest.raises(ModelFileError, match="no such model file"):
-        RobotMotionModel.load(str(tmp_path / "missing.npz"))
+        load_robot_model(tmp_path / "missing.npz")
     cases = {
         "lacks field 'fpca_scores'": {"fpca_scores": None},
         "version 7": {"version": 7},
@@ -219,7 +220,7 @@ def test_foreign_and_corrupt_files(model: RobotMotionModel, walks: list[Trajecto
         bad = tmp_path / f"bad{k}.npz"
         _rewrite(good, bad, **change)
         with pytest.raises(ModelFileError, match=message):
-            RobotMotionModel.load(str(bad))
+            load_robot_model(bad)
 
 
 # -- command line -----------------------------------------------------------------------
@@ -236,7 +237,7 @@ def test_robot_fit_command(walks: list[Trajectory], tmp_path: Path,
     info = json.loads(capsys.readouterr().out)
     assert info["n_clips"] == 6 and info["n_components"] == 3
     assert info["clips"][0] == "walk_000" and len(info["stddevs"]) == 3
-    assert RobotMotionModel.load(str(out)).n_components == 3
+    assert load_robot_model(out).n_components == 3
     # A trajectory of other joints: one-line error, exit 2, no model written.
     odd = tmp_path / "odd.npz"
     save_trajectory(odd, Trajectory.from_samples(walks[0].q[:, :3], ("a", "b", "c"), 60.0))
@@ -250,7 +251,7 @@ def test_robot_fit_command(walks: list[Trajectory], tmp_path: Path,
 def test_robot_synth_command_writes_trajectory(model: RobotMotionModel, tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "m.npz"
-    model.save(str(path))
+    save_robot_model(model, path)
     out = tmp_path / "traj.npz"
     assert main(["robot-synth", str(path), "--clip", "clip_001", "--fps", "50", "--cycles",
                  "2", "-o", str(out), "--json"]) == 0

@@ -24,17 +24,19 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def human_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fpca_robot.demo.family import generate_family
+    from fpca_robot.model.motion_file import save_model
     from fpca_robot.model.motion_model import MotionModel
 
     path = tmp_path_factory.mktemp("sweep_model") / "model.npz"
     clips = generate_family(families=("walk", "jog"), clips_per_family=3, seed=2)
-    MotionModel.fit(clips, n_components=2).save(str(path))
+    save_model(MotionModel.fit(clips, n_components=2), path)
     return path
 
 
 @pytest.fixture(scope="module")
 def robot_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fpca_robot.demo.family import generate_family
+    from fpca_robot.model.robot_file import save_robot_model
     from fpca_robot.model.robot_model import RobotMotionModel
     from fpca_robot.retarget import retarget
     from fpca_robot.robot.config import load_robot
@@ -43,8 +45,8 @@ def robot_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     clips = generate_family(families=("walk",), clips_per_family=4, seed=5, fps=30.0)
     trajs = [retarget(c, robot, "map").trajectory for c in clips]
     path = tmp_path_factory.mktemp("sweep_robot_model") / "robot_model.npz"
-    RobotMotionModel.fit_trajectories(trajs, names=[c.name for c in clips],
-                                      n_components=2).save(str(path))
+    save_robot_model(RobotMotionModel.fit_trajectories(trajs, names=[c.name for c in clips],
+                                                       n_components=2), path)
     return path
 
 
@@ -162,7 +164,7 @@ def test_files_parse_and_agree(swept: dict[int, Path], human_model: Path) -> Non
 
 def test_a_point_matches_synthesize_retarget_validate_by_hand(swept: dict[int, Path],
                                                             human_model: Path) -> None:
-    from fpca_robot.model.motion_model import MotionModel
+    from fpca_robot.model.motion_file import load_model
     from fpca_robot.model.synthesis import Synthesizer
     from fpca_robot.retarget import retarget
     from fpca_robot.robot.config import load_robot
@@ -170,7 +172,7 @@ def test_a_point_matches_synthesize_retarget_validate_by_hand(swept: dict[int, P
 
     report = json.loads((swept[1] / "sweep.json").read_text())
     point = report["points"][3]
-    model = MotionModel.load(str(human_model))
+    model = load_model(human_model)
     robot = load_robot("op3")
     alpha = np.asarray(point["sd"]) * np.sqrt(model.eigenvalues[:2])
     motion = Synthesizer(model).motion(alpha, cycles=1, fps=30.0)
