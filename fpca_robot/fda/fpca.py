@@ -11,19 +11,26 @@ the smaller cross product (``N x N`` at the paper's size) when that is accurate 
 ``1e-9``, and from an SVD of ``Y`` otherwise.
 
 Signs: every eigenfunction's largest-magnitude coefficient is positive.
+
+:class:`Eigenfunctions` is the fitted mean and eigenfunctions as coefficients, with the
+maths every user of a fit needs (evaluation, reconstruction ``mean + sum_i a_i xi_i``,
+projection of a curve's coefficients to scores); :class:`FPCA` and the motion models
+call it rather than repeating the products.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fpca_robot.errors import FitError
+from fpca_robot.errors import FitError, SynthesisError
 from fpca_robot.fda.basis import Basis
+from fpca_robot.fda.svd import principal_axes
 
-__all__ = ["FPCA"]
+__all__ = ["FPCA", "Eigenfunctions"]
 
 FloatArray = NDArray[np.float64]
 
@@ -36,55 +43,113 @@ def _as_finite(x: ArrayLike, name: str) -> FloatArray:
     return arr
 
 
-_EPS = float(np.finfo(np.float64).eps)
-_RESOLVED = 1e-6  # eigenvalue / largest above which the cross-product route is accurate
+@dataclass(frozen=True, eq=False)
+class Eigenfunctions:
+    """The mean curve and the eigenfunctions of a fit, as basis coefficients.
 
+    A curve is ``x(t) = mean(t) + sum_i a_i xi_i(t)`` (eq. 12), ``d`` dimensions, with
+    ``a`` the scores (shape (m,)).
 
-def _thin_svd(y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Thin SVD ``y = U diag(s) V^T`` of a wide or tall matrix, shape (n, p).
-
-    A wide matrix (few curves, many coefficients) is first reduced by a QR of its
-    transpose, ``y^T = Q R``, so that the SVD runs on the small square ``R^T``.
+    Attributes:
+        basis: the basis of the coefficients (K functions).
+        mean_coef: coefficients of the mean curve, shape (d, K).
+        components_coef: coefficients of the eigenfunctions, shape (m, d, K).
     """
-    n, p = y.shape
-    if n >= p:
-        u, s, vt = np.linalg.svd(y, full_matrices=False)
-        return u, s, vt
-    q, r = np.linalg.qr(y.T)
-    u, s, vt_small = np.linalg.svd(r.T)
-    return u, s, vt_small @ q.T
 
+    basis: Basis
+    mean_coef: FloatArray
+    components_coef: FloatArray
 
-def _principal_axes(y: FloatArray, scale: float,
-                    n_zero: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Nonzero singular triplets of ``y`` (shape (n, p)): ``(scores, s, V^T)``, s descending.
+    @property
+    def n_components(self) -> int:
+        """Number ``m`` of eigenfunctions."""
+        return int(self.components_coef.shape[0])
 
-    ``scores = U diag(s)``. The fast route is the symmetric eigenproblem of the smaller
-    cross product (``y y^T`` or ``y^T y``). Its eigenvalues carry an absolute error of
-    about ``eps s_1^2``, so it is taken only when every eigenvalue is either resolved
-    (above ``1e-6 s_1^2``: relative error below ``1e-9``) or a rounding-level zero, with
-    no more zeros than the structure implies (``n_zero``: 1 after centring ``n <= p``
-    curves). Otherwise the SVD decides, singular values below ``max(n, p) eps scale``
-    counting as zeros (``scale`` bounds the norm of the data before centring).
-    """
-    n, p = y.shape
-    wide = n <= p
-    vals, vecs = np.linalg.eigh(y @ y.T if wide else y.T @ y)
-    vals, vecs = vals[::-1], vecs[:, ::-1]
-    top = float(vals[0])
-    sv_zero = max(n, p) * _EPS * max(scale, 0.0)
-    if top > sv_zero ** 2:
-        resolved = vals > _RESOLVED * top
-        zero = np.abs(vals) <= 100.0 * max(n, p) * _EPS * top
-        if np.all(resolved | zero) and np.count_nonzero(zero) <= (n_zero if wide else 0):
-            r = int(np.count_nonzero(resolved))
-            sing = np.sqrt(vals[:r])
-            if wide:
-                return vecs[:, :r] * sing, sing, (vecs[:, :r].T @ y) / sing[:, None]
-            return y @ vecs[:, :r], sing, np.ascontiguousarray(vecs[:, :r].T)
-    left, sing, vt = _thin_svd(y)
-    rank = int(np.count_nonzero(sing > max(n, p) * _EPS * max(float(sing[0]), scale)))
-    return left[:, :rank] * sing[:rank], sing[:rank], vt[:rank]
+    def full_scores(self, scores: ArrayLike) -> FloatArray:
+        """Scores padded with zeros to length ``m``, shape (m,).
+
+        Raises:
+            SynthesisError: more than ``m`` scores, or non-finite ones.
+        """
+        a = np.asarray(scores, dtype=np.float64).reshape(-1)
+        m = self.n_components
+        if a.shape[0] > m:
+            raise SynthesisError(f"{a.shape[0]} coefficients given; the model has {m} "
+                                 "eigen-motions")
+        if not np.all(np.isfinite(a)):
+            raise SynthesisError(f"coefficients {a.tolist()} contain NaN or infinity")
+        out = np.zeros(m)
+        out[:a.shape[0]] = a
+        return out
+
+    def mean(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """The mean curve (or a derivative) at times ``t`` (S,), shape (S, d)."""
+        out: FloatArray = self.basis.evaluate(t, derivative) @ self.mean_coef.T
+        return out
+
+    def components(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """The eigenfunctions (or derivatives) at times ``t`` (S,), shape (m, S, d)."""
+        phi = self.basis.evaluate(t, derivative)
+        out: FloatArray = np.einsum("sk,mdk->msd", phi, self.components_coef)
+        return out
+
+    def mapped_components(self, t: ArrayLike, matrix: ArrayLike,
+                          derivative: int = 0) -> FloatArray:
+        """The eigenfunctions at times ``t`` mapped by ``x -> x A^T``, as rows.
+
+        Args:
+            t: times, shape (S,).
+            matrix: ``A``, shape (J, d) (the pose directions of a model).
+            derivative: order of the time derivative.
+
+        Returns:
+            shape (S * J, m): row ``s * J + j`` holds dimension ``j`` at ``t[s]`` of
+            every mapped eigenfunction.
+        """
+        a = np.asarray(matrix, dtype=np.float64)
+        m, k, j = self.n_components, self.basis.n_basis, a.shape[0]
+        mapped = np.einsum("mdk,jd->kjm", self.components_coef, a)
+        out: FloatArray = (self.basis.evaluate(t, derivative) @ mapped.reshape(k, j * m)
+                           ).reshape(-1, m)
+        return out
+
+    def coefficients(self, scores: ArrayLike) -> FloatArray:
+        """Coefficients of ``mean + sum_i scores_i xi_i``: (m,) -> (d, K), (N, m) -> (N, d, K)."""
+        out: FloatArray = self.mean_coef + np.tensordot(np.asarray(scores, dtype=np.float64),
+                                                        self.components_coef, axes=1)
+        return out
+
+    def curve(self, scores: ArrayLike, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """The curve of ``scores`` (shape (m,)) at times ``t`` (S,), shape (S, d)."""
+        out: FloatArray = self.basis.evaluate(t, derivative) @ self.coefficients(scores).T
+        return out
+
+    def curve_per_time(self, scores: ArrayLike, t: ArrayLike) -> FloatArray:
+        """The curve at times ``t`` (S,) with one score vector per time (S, m), shape (S, d)."""
+        phi = self.basis.evaluate(t)
+        comps = np.einsum("sk,mdk->smd", phi, self.components_coef)
+        out: FloatArray = phi @ self.mean_coef.T + np.einsum(
+            "sm,smd->sd", np.asarray(scores, dtype=np.float64), comps)
+        return out
+
+    def project(self, coef: ArrayLike) -> FloatArray:
+        """Scores (L2 inner products with the eigenfunctions) of centred curves.
+
+        Args:
+            coef: coefficients, shape (d, K) or (N, d, K).
+
+        Returns:
+            scores, shape (m,) or (N, m).
+        """
+        c = np.asarray(coef, dtype=np.float64)
+        single = c.ndim == 2
+        c3 = c[None] if single else c
+        n, d, k = c3.shape
+        m = self.n_components
+        weighted = ((c3 - self.mean_coef).reshape(n * d, k) @ self.basis.gram())
+        scores: FloatArray = weighted.reshape(n, d * k) @ self.components_coef.reshape(
+            m, d * k).T
+        return scores[0] if single else scores
 
 
 class FPCA:
@@ -198,7 +263,7 @@ class FPCA:
         # Rounding-level singular values (the one centring removes, or all of them for
         # identical curves) are zeros.
         scale = float(np.linalg.norm(c)) * float(np.linalg.norm(right))
-        scores, sing, vt = _principal_axes(y, scale, n_zero=int(bool(self.centering)))
+        scores, sing, vt = principal_axes(y, scale, n_zero=int(bool(self.centering)))
         rank = sing.shape[0]
         if rank == 0:
             raise FitError(f"the {n} curves are identical (no variation to analyse)")
@@ -228,6 +293,7 @@ class FPCA:
         self.cumulative_energy_: FloatArray = cum
         self.n_components_ = m
         self.scores_: FloatArray = np.ascontiguousarray(scores[:, :m])
+        self.eigenfunctions_ = Eigenfunctions(basis, mean, self.components_coef_)
         return self
 
     def fit_transform(self, coef: ArrayLike, basis: Basis) -> FloatArray:
@@ -266,10 +332,7 @@ class FPCA:
         arr = np.asarray(coef, dtype=np.float64)
         single = arr.ndim == 2
         c = self._check_coef(arr[None] if single else arr, self.basis_.n_basis, self.n_dims_)
-        n, d, k = c.shape
-        m = self.n_components_
-        weighted = ((c - self.mean_coef_).reshape(n * d, k) @ self.basis_.gram())
-        scores = weighted.reshape(n, d * k) @ self.components_coef_.reshape(m, d * k).T
+        scores = self.eigenfunctions_.project(c)
         return scores[0] if single else scores
 
     def inverse_transform(self, scores: ArrayLike) -> FloatArray:
@@ -286,18 +349,14 @@ class FPCA:
         m = self.n_components_
         if s.ndim not in (1, 2) or s.shape[-1] != m:
             raise FitError(f"scores have shape {s.shape}; expected (N, {m}) or ({m},)")
-        out: FloatArray = self.mean_coef_ + np.tensordot(s, self.components_coef_, axes=1)
-        return out
+        return self.eigenfunctions_.coefficients(s)
 
     def evaluate_mean(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """The mean curve (or a derivative) at times ``t``, shape (S, d)."""
         self._check_fitted()
-        out: FloatArray = self.basis_.evaluate(t, derivative) @ self.mean_coef_.T
-        return out
+        return self.eigenfunctions_.mean(t, derivative)
 
     def evaluate_components(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """The kept eigenfunctions (or derivatives) at times ``t``, shape (m, S, d)."""
         self._check_fitted()
-        phi = self.basis_.evaluate(t, derivative)
-        out: FloatArray = np.einsum("sk,mdk->msd", phi, self.components_coef_)
-        return out
+        return self.eigenfunctions_.components(t, derivative)
