@@ -33,10 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.pipeline import CurveOptions, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.model.features import FeatureSpec
-from fpca_robot.model.motion_model import MotionModel, fit_arrays, make_basis
+from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.cycles import extract_cycles
 from fpca_robot.motion.motion import Motion
@@ -119,8 +119,8 @@ def main() -> int:
     for label, feats in (("wrapped (as in the file)", euler),
                          ("unwrapped per clip", [np.unwrap(e, axis=0) for e in euler])):
         for dtw in (False, True):
-            fpca = fit_arrays(feats, make_basis("fourier", 21), True, 100,
-                              PosePCA(n_components=15), FPCA(), dtw, None, 0.0)[-1]
+            fpca = fit_curves(feats, make_basis("fourier", 21), 100, CurveOptions(dtw=dtw),
+                              periodic=True, pose=PosePCA(n_components=15)).fpca
             print(f"  {label:<25}{'DTW' if dtw else 'linear':<7}"
                   + " / ".join(f"{100 * e:4.1f}" for e in fpca.explained_energy_ratio_[:5])
                   + " %")

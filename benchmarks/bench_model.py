@@ -40,10 +40,11 @@ from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from fpca_robot.fda.dtw import align, medoid
 from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.pipeline import make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fda.resample import resample, sample_times
 from fpca_robot.model.features import FeatureSpec
-from fpca_robot.model.motion_model import MotionModel, check_motions, make_basis
+from fpca_robot.model.motion_model import MotionModel, check_motions
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.bvh_guess import guess_unit_and_up
 from fpca_robot.motion.bvh_hierarchy import parse_hierarchy

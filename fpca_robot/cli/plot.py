@@ -147,7 +147,7 @@ def write_model_figures(model: MotionModel, out_dir: str | Path, *,
     pose_energy = np.asarray(model.pose.energy_ratio_, dtype=np.float64)
     labels = [f"pose dim {j} [rad], {100 * float(pose_energy[j]):.0f} % var."
               for j in range(d)]
-    beta = float(model.settings.get("beta", 0.95))
+    beta = model.options.beta
     written: dict[str, Path] = {}
     written["spectrum"] = plot_spectrum(
         model.eigenvalues, out / FIGURES["spectrum"], beta=beta,

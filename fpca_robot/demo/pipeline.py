@@ -243,7 +243,6 @@ def _mid_stance_key(state: DemoState, clip_name: str) -> tuple[float, Any, int]:
     """
     from fpca_robot.demo.family import gait_phases
     from fpca_robot.demo.gait_norms import FAMILIES
-    from fpca_robot.fda.dtw import align
 
     model, opts = state.model, state.options
     family, index = clip_name.rsplit("_", 1)
@@ -252,9 +251,7 @@ def _mid_stance_key(state: DemoState, clip_name: str) -> tuple[float, Any, int]:
     target = 0.5 * FAMILIES[family].stance_fraction
     frame = int(np.argmin(np.abs((left - target + 0.5) % 1.0 - 0.5)))
     feats = model.spec.transform(motion).features
-    window = model.settings.get("dtw_window", float("nan"))
-    warp = align(feats, model.reference, model.n_samples, periodic=model.periodic,
-                 window=None if np.isnan(window) else window).warp
+    warp = model.curve_space.warp(feats)
     key_time = float(np.interp(frame / motion.n_frames, np.maximum.accumulate(warp),
                                model.times))
     return key_time, feats[frame], frame

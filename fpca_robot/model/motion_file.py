@@ -23,13 +23,13 @@ from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fileio import save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
 from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
 
 __all__ = ["FORMAT", "VERSION", "check_shapes", "fpca_arrays", "fpca_fields", "load_model",
            "model_fields", "read_npz", "save_model"]
 
 FORMAT = "fpca-robot-model"
 VERSION = 1
-_SETTINGS = ("dtw", "smoothing", "beta", "cycles", "dtw_window")
 
 
 def fpca_arrays(model: Any) -> dict[str, NDArray[Any]]:
@@ -87,8 +87,7 @@ def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
         "clip_speeds": model.speeds,
         "clip_root_profiles": model.root_profiles,
     })
-    out.update({f"set_{k}": np.asarray(float(model.settings.get(k, np.nan)))
-                for k in _SETTINGS})
+    out.update(options_arrays(model.options))
     return out
 
 
@@ -192,7 +191,7 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
             fps=np.asarray(data["clip_fps"], dtype=np.float64),
             speeds=np.asarray(data["clip_speeds"], dtype=np.float64),
             root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),
-            settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
+            options=read_options(MotionFitOptions, data))
     _check_shapes(model, name)
     return model
 

@@ -21,15 +21,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError
-from fpca_robot.fda.basis import Basis, BSplineBasis, FourierBasis
-from fpca_robot.fda.dtw import align, medoid
-from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.basis import Basis
+from fpca_robot.fda.fpca import Eigenfunctions
+from fpca_robot.fda.pipeline import CurveSpace, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fda.resample import resample, sample_times
 from fpca_robot.model.features import ClipFeatures, FeatureSpec, up_forward_axes
+from fpca_robot.model.options import MotionFitOptions
 from fpca_robot.motion.motion import Motion
 
-__all__ = ["MotionModel", "check_motions", "fit_arrays", "make_basis"]
+__all__ = ["MotionModel", "check_motions"]
 
 FloatArray = NDArray[np.float64]
 
@@ -66,19 +67,6 @@ def check_motions(motions: Sequence[Motion], n_basis: int) -> None:
                            "functions; use a longer clip or a smaller --n-basis")
 
 
-def make_basis(kind: str, n_basis: int) -> Basis:
-    """The basis of a model on normalised time [0, 1] (Fourier: period 1).
-
-    Raises:
-        FitError: an unknown kind or an invalid size.
-    """
-    if kind == "fourier":
-        return FourierBasis(n_basis, period=1.0, domain=(0.0, 1.0))
-    if kind == "bspline":
-        return BSplineBasis(n_basis, domain=(0.0, 1.0))
-    raise FitError(f"basis {kind!r} is unknown; expected 'fourier' or 'bspline'")
-
-
 @dataclass(eq=False)
 class MotionModel:
     """A fitted functional-PCA model of a family of motions.
@@ -104,8 +92,7 @@ class MotionModel:
         root_profiles: per clip, the pelvis path minus its mean forward travel, on the
             ``s`` aligned sample times [skeleton units], shape (N, s, 3) (forward residual,
             up absolute, lateral in the heading-free frame).
-        settings: fit options (``dtw``, ``smoothing``, ``beta``, ``cycles``,
-            ``dtw_window``).
+        options: the fit options (DTW and its band, smoothing, beta, cycles).
     """
 
     spec: FeatureSpec
@@ -125,7 +112,7 @@ class MotionModel:
     fps: FloatArray
     speeds: FloatArray
     root_profiles: FloatArray
-    settings: dict[str, float] = field(default_factory=dict)
+    options: MotionFitOptions = field(default_factory=MotionFitOptions)
 
     # -- fitting ------------------------------------------------------------------------
 
@@ -156,49 +143,44 @@ class MotionModel:
         Raises:
             FitError: bad input (see :func:`check_motions`), bad options, or too few clips.
         """
+        options = MotionFitOptions(dtw=dtw, dtw_window=dtw_window, smoothing=smoothing,
+                                   beta=beta, cycles=cycles)
         with _blas_single_thread():
-            return cls._fit(motions, basis=basis, n_basis=n_basis, n_samples=n_samples,
-                            pose_dims=pose_dims, pose_energy=pose_energy, beta=beta,
-                            n_components=n_components, dtw=dtw, dtw_window=dtw_window,
-                            smoothing=smoothing, cycles=cycles)
+            return cls._fit(motions, options, basis=basis, n_basis=n_basis,
+                            n_samples=n_samples, pose_dims=pose_dims,
+                            pose_energy=pose_energy, n_components=n_components)
 
     @classmethod
-    def _fit(cls, motions: Sequence[Motion], *, basis: str, n_basis: int, n_samples: int,
-             pose_dims: int | None, pose_energy: float | None, beta: float,
-             n_components: int | None, dtw: bool, dtw_window: float | None,
-             smoothing: float, cycles: bool) -> MotionModel:
+    def _fit(cls, motions: Sequence[Motion], options: MotionFitOptions, *, basis: str,
+             n_basis: int, n_samples: int, pose_dims: int | None,
+             pose_energy: float | None, n_components: int | None) -> MotionModel:
         proto = make_basis(basis, n_basis)
-        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
-                or n_samples < n_basis:
-            raise FitError(f"samples {n_samples!r}: expected an integer >= n_basis "
-                           f"({n_basis})")
+        s = check_samples(n_samples, n_basis)
         clips = list(motions)
         check_motions(clips, n_basis)
-        if cycles:
+        if options.cycles:
             clips = _cut_cycles(clips, n_basis)
         if len(clips) < 2:
             raise FitError(f"{len(clips)} clip(s) to fit; the model needs at least 2")
         spec, feats = FeatureSpec.fit_transform(clips)
         periodic = basis == "fourier"
-        model_arrays = fit_arrays(
-            [f.features for f in feats], proto, periodic, int(n_samples),
-            PosePCA(n_components=None if pose_energy is not None else pose_dims,
-                    energy=pose_energy),
-            FPCA(n_components=n_components, beta=beta), dtw, dtw_window, smoothing)
-        aligned, warps, ref_idx, ref, pose, fpca = model_arrays
-        speeds, profiles = _root_profiles(feats, warps, periodic, spec.skeleton.up_axis)
+        fit = fit_curves([f.features for f in feats], proto, s, options, periodic=periodic,
+                         pose=PosePCA(n_components=None if pose_energy is not None
+                                      else pose_dims, energy=pose_energy),
+                         n_components=n_components)
+        assert fit.pose is not None
+        speeds, profiles = _root_profiles(feats, fit.warps, periodic, spec.skeleton.up_axis)
         return cls(
-            spec=spec, basis=proto, periodic=periodic, n_samples=int(n_samples), pose=pose,
-            mean_coef=fpca.mean_coef_, components_coef=fpca.components_coef_,
-            eigenvalues=fpca.eigenvalues_, scores=fpca.scores_, reference=ref,
-            reference_index=ref_idx, clip_names=[f.name for f in feats],
+            spec=spec, basis=proto, periodic=periodic, n_samples=s, pose=fit.pose,
+            mean_coef=fit.fpca.mean_coef_, components_coef=fit.fpca.components_coef_,
+            eigenvalues=fit.fpca.eigenvalues_, scores=fit.fpca.scores_,
+            reference=fit.space.reference, reference_index=fit.reference_index,
+            clip_names=[f.name for f in feats],
             clip_frames=np.asarray([f.features.shape[0] for f in feats], dtype=np.int64),
             durations=np.asarray([(f.features.shape[0] - (0 if periodic else 1)) / f.fps
                                   for f in feats]),
             fps=np.asarray([f.fps for f in feats]), speeds=speeds, root_profiles=profiles,
-            settings={"dtw": float(dtw), "smoothing": float(smoothing), "beta": float(beta),
-                      "cycles": float(cycles),
-                      "dtw_window": float("nan") if dtw_window is None else float(dtw_window)})
+            options=options)
 
     # -- properties ---------------------------------------------------------------------
 
@@ -224,16 +206,24 @@ class MotionModel:
         """The ``s`` normalised sample times of the aligned clips, shape (s,)."""
         return sample_times(self.n_samples, self.periodic)
 
+    @property
+    def eigenfunctions(self) -> Eigenfunctions:
+        """Mean and eigen-motions in reduced pose space (d dims)."""
+        return Eigenfunctions(self.basis, self.mean_coef, self.components_coef)
+
+    @property
+    def curve_space(self) -> CurveSpace:
+        """The fitted pipeline that projects new clips' features."""
+        return CurveSpace(basis=self.basis, periodic=self.periodic, n_samples=self.n_samples,
+                          reference=self.reference, pose_mean=self.pose.mean_,
+                          pose_components=self.pose.components_,
+                          eigenfunctions=self.eigenfunctions, options=self.options)
+
     # -- projection ---------------------------------------------------------------------
 
     def align_features(self, features: ArrayLike) -> FloatArray:
         """Align a clip's features to the model's reference and resample them, (s, D)."""
-        x = np.asarray(features, dtype=np.float64)
-        if self.settings.get("dtw", 1.0):
-            window = self.settings.get("dtw_window", float("nan"))
-            return align(x, self.reference, self.n_samples, periodic=self.periodic,
-                         window=None if np.isnan(window) else window).aligned
-        return resample(x, self.n_samples, periodic=self.periodic)
+        return self.curve_space.align(features)
 
     def project(self, motion: Motion) -> tuple[FloatArray, FloatArray]:
         """Coefficients of a new clip on the eigen-motions.
@@ -250,28 +240,20 @@ class MotionModel:
 
     def project_aligned(self, aligned: ArrayLike) -> FloatArray:
         """Scores (m,) of aligned, resampled features (s, D)."""
-        reduced = self.pose.transform(aligned)
-        coef = self.basis.fit(self.times, reduced, float(self.settings.get("smoothing", 0.0)))
-        m = self.n_components
-        weighted = (coef - self.mean_coef) @ self.basis.gram()
-        out: FloatArray = self.components_coef.reshape(m, -1) @ weighted.ravel()
-        return out
+        return self.curve_space.project_aligned(aligned)
 
     def reconstruct(self, scores: ArrayLike, t: ArrayLike | None = None) -> FloatArray:
         """Features (S, D) of the curve ``mean + sum_i scores_i xi_i`` at times ``t``.
 
         ``scores`` may be shorter than ``m`` (the rest are 0); ``t`` defaults to the
         model's sample times.
+
+        Raises:
+            SynthesisError: more than ``m`` scores, or non-finite ones.
         """
-        a = np.zeros(self.n_components)
-        sc = np.asarray(scores, dtype=np.float64).ravel()
-        if sc.shape[0] > self.n_components:
-            raise FitError(f"{sc.shape[0]} scores for a model of {self.n_components} "
-                           "components")
-        a[:sc.shape[0]] = sc
-        phi = self.basis.evaluate(self.times if t is None else t)
-        coef = self.mean_coef + np.tensordot(a, self.components_coef, axes=1)
-        return self.pose.inverse_transform(phi @ coef.T)
+        ef = self.eigenfunctions
+        return self.pose.inverse_transform(ef.curve(ef.full_scores(scores),
+                                                    self.times if t is None else t))
 
     # -- reports ------------------------------------------------------------------------
 
@@ -291,7 +273,7 @@ class MotionModel:
             "n_basis": self.basis.n_basis,
             "n_samples": self.n_samples,
             "periodic": self.periodic,
-            "dtw": bool(self.settings.get("dtw", 1.0)),
+            "dtw": self.options.dtw,
             "n_features": self.spec.n_features,
             "feature_joints": [self.spec.skeleton.names[j] for j in self.spec.joints],
             "reference_clip": self.clip_names[self.reference_index],
@@ -336,35 +318,6 @@ def _cut_cycles(clips: list[Motion], n_basis: int) -> list[Motion]:
         raise FitError(f"{short[0].name}: cycle of {short[0].n_frames} frames, fewer than the "
                        f"{n_basis} basis functions; use a smaller --n-basis")
     return out
-
-
-def fit_arrays(features: list[FloatArray], basis: Basis, periodic: bool, s: int,
-                pose: PosePCA, fpca: FPCA, dtw: bool, window: float | None,
-                smoothing: float) -> tuple[FloatArray, FloatArray, int, FloatArray,
-                                           PosePCA, FPCA]:
-    """The array pipeline: align, resample, pose PCA, basis fit, FPCA.
-
-    Returns:
-        ``(aligned (N, s, D), warps (N, s), reference index, reference (s, D), pose, fpca)``.
-    """
-    linear = np.stack([resample(x, s, periodic=periodic) for x in features])
-    ref_idx = medoid(list(linear))
-    ref = linear[ref_idx]
-    u = sample_times(s, periodic)
-    if dtw:
-        results = [align(x, ref, s, periodic=periodic, window=window, normalised=lin)
-                   for x, lin in zip(features, linear, strict=True)]
-        aligned = np.stack([r.aligned for r in results])
-        warps = np.stack([r.warp for r in results])
-    else:
-        aligned = linear
-        warps = np.tile(u, (len(features), 1))
-    n, _, dim = aligned.shape
-    pose.fit(aligned.reshape(n * s, dim))
-    reduced = pose.transform(aligned)
-    coef = basis.fit(u, reduced, smoothing)
-    fpca.fit(coef, basis)
-    return aligned, warps, ref_idx, ref, pose, fpca
 
 
 def _root_profiles(feats: list[ClipFeatures], warps: FloatArray, periodic: bool,

@@ -25,6 +25,7 @@ from fpca_robot.model.motion_file import (
     model_fields,
     read_npz,
 )
+from fpca_robot.model.options import RobotFitOptions, options_arrays, read_options
 from fpca_robot.model.robot_model import RobotMotionModel
 
 __all__ = ["FORMAT", "VERSION", "load_robot_model", "read_format", "save_robot_model"]
@@ -32,7 +33,6 @@ __all__ = ["FORMAT", "VERSION", "load_robot_model", "read_format", "save_robot_m
 FORMAT = "fpca-robot-robot-model"
 VERSION = 1
 HUMAN_FORMAT = "fpca-robot-model"
-_SETTINGS = ("dtw", "dtw_window", "smoothing", "beta", "pose_pca")
 _FLOAT_FIELDS = ("pose_mean", "pose_components", "pose_eigenvalues", "fpca_mean_coef",
                  "fpca_components_coef", "fpca_eigenvalues", "fpca_scores", "fpca_reference",
                  "clip_durations")
@@ -49,8 +49,7 @@ def save_robot_model(model: RobotMotionModel, path: str | os.PathLike[str]) -> N
         "clip_frames": model.clip_frames, "clip_durations": model.durations,
     }
     arrays.update({f"basis_{k}": v for k, v in model.basis.to_dict().items()})
-    arrays.update({f"set_{k}": np.asarray(float(model.settings.get(k, np.nan)))
-                   for k in _SETTINGS})
+    arrays.update(options_arrays(model.options))
     save_npz_atomic(path, **arrays)
 
 
@@ -112,7 +111,7 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
             clip_names=tuple(str(s) for s in data["clip_names"]),
             clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
             durations=np.asarray(data["clip_durations"], dtype=np.float64),
-            settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
+            options=read_options(RobotFitOptions, data))
     _check_shapes(model, name)
     return model
 

@@ -33,11 +33,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
 from fpca_robot.fda.basis import Basis
-from fpca_robot.fda.dtw import align, medoid
-from fpca_robot.fda.fpca import FPCA
+from fpca_robot.fda.fpca import Eigenfunctions
+from fpca_robot.fda.pipeline import CurveSpace, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
-from fpca_robot.fda.resample import resample, sample_times
-from fpca_robot.model.motion_model import make_basis
+from fpca_robot.model.options import RobotFitOptions
 from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["RobotMotionModel", "clip_duration"]
@@ -104,8 +103,7 @@ class RobotMotionModel:
         clip_names: names of the training clips, shape (N,).
         clip_frames: frames per clip, shape (N,).
         durations: clip durations [s], shape (N,).
-        settings: fit options (``dtw``, ``dtw_window`` (NaN for none), ``smoothing``,
-            ``beta``, ``pose_pca``).
+        options: the fit options (DTW and its band, smoothing, beta, pose PCA).
     """
 
     joint_names: tuple[str, ...]
@@ -123,7 +121,7 @@ class RobotMotionModel:
     clip_names: tuple[str, ...]
     clip_frames: NDArray[np.int64]
     durations: FloatArray
-    settings: dict[str, float] = field(default_factory=dict)
+    options: RobotFitOptions = field(default_factory=RobotFitOptions)
 
     # -- fitting ------------------------------------------------------------------------
 
@@ -158,43 +156,30 @@ class RobotMotionModel:
             FitError: fewer than 2 clips, shapes that disagree with the joint list,
                 non-finite values, clips shorter than the basis, or bad options.
         """
+        use_pose = pose_dims is not None or pose_energy is not None
+        options = RobotFitOptions(dtw=dtw, dtw_window=dtw_window, smoothing=smoothing,
+                                  beta=beta, pose_pca=use_pose)
         proto = make_basis(basis, n_basis)
         periodic = basis == "fourier"
-        if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) \
-                or n_samples < n_basis:
-            raise FitError(f"samples {n_samples!r}: expected an integer >= n_basis ({n_basis})")
+        s = check_samples(n_samples, n_basis)
         labels = list(names) if names is not None else [f"clip_{i:03d}" for i in
                                                           range(len(clips))]
         if len(labels) != len(clips):
             raise FitError(f"{len(labels)} names for {len(clips)} trajectories")
         qs, dur = _check_clips(clips, joint_names, durations, labels, n_basis)
-        s = int(n_samples)
-        u = sample_times(s, periodic)
-        linear = np.stack([resample(q, s, periodic=periodic) for q in qs])
-        ref = linear[medoid(list(linear))]
-        aligned = np.stack([align(q, ref, s, periodic=periodic, window=dtw_window,
-                                  normalised=lin).aligned
-                            for q, lin in zip(qs, linear, strict=True)]) if dtw else linear
-        n, _, j = aligned.shape
-        if pose_dims is None and pose_energy is None:
-            mean_pose, comps_pose, eig_pose = np.zeros(j), np.eye(j), np.zeros(0)
-        else:
-            pca = PosePCA(n_components=None if pose_energy is not None else pose_dims,
-                          energy=pose_energy).fit(aligned.reshape(n * s, j))
-            mean_pose, comps_pose, eig_pose = pca.mean_, pca.components_, pca.eigenvalues_
-        reduced = (aligned - mean_pose) @ comps_pose
-        fpca = FPCA(n_components=n_components, beta=beta).fit(
-            proto.fit(u, reduced, smoothing), proto)
+        pose = PosePCA(n_components=None if pose_energy is not None else pose_dims,
+                       energy=pose_energy) if use_pose else None
+        fit = fit_curves(qs, proto, s, options, periodic=periodic, pose=pose,
+                         n_components=n_components)
+        space = fit.space
         return cls(
             joint_names=tuple(str(x) for x in joint_names), basis=proto, periodic=periodic,
-            n_samples=s, pose_mean=mean_pose, pose_components=comps_pose,
-            pose_eigenvalues=eig_pose, mean_coef=fpca.mean_coef_,
-            components_coef=fpca.components_coef_, eigenvalues=fpca.eigenvalues_,
-            scores=fpca.scores_, reference=ref, clip_names=tuple(labels),
+            n_samples=s, pose_mean=space.pose_mean, pose_components=space.pose_components,
+            pose_eigenvalues=fit.pose_eigenvalues, mean_coef=fit.fpca.mean_coef_,
+            components_coef=fit.fpca.components_coef_, eigenvalues=fit.fpca.eigenvalues_,
+            scores=fit.fpca.scores_, reference=space.reference, clip_names=tuple(labels),
             clip_frames=np.asarray([q.shape[0] for q in qs], dtype=np.int64), durations=dur,
-            settings={"dtw": float(dtw), "smoothing": float(smoothing), "beta": float(beta),
-                      "dtw_window": float("nan") if dtw_window is None else float(dtw_window),
-                      "pose_pca": float(eig_pose.size > 0)})
+            options=options)
 
     @classmethod
     def fit_trajectories(cls, trajectories: Sequence[Trajectory], *,
@@ -245,6 +230,19 @@ class RobotMotionModel:
         """Mean duration [s] of the training clips (the default synthesis duration)."""
         return float(self.durations.mean())
 
+    @property
+    def eigenfunctions(self) -> Eigenfunctions:
+        """Mean and eigen-motions in reduced space (d dims)."""
+        return Eigenfunctions(self.basis, self.mean_coef, self.components_coef)
+
+    @property
+    def curve_space(self) -> CurveSpace:
+        """The fitted pipeline that projects new joint trajectories."""
+        return CurveSpace(basis=self.basis, periodic=self.periodic, n_samples=self.n_samples,
+                          reference=self.reference, pose_mean=self.pose_mean,
+                          pose_components=self.pose_components,
+                          eigenfunctions=self.eigenfunctions, options=self.options)
+
     # -- synthesis ----------------------------------------------------------------------
 
     def full_alpha(self, alpha: ArrayLike) -> FloatArray:
@@ -253,15 +251,7 @@ class RobotMotionModel:
         Raises:
             SynthesisError: more than ``m`` coefficients, or non-finite ones.
         """
-        a = np.asarray(alpha, dtype=np.float64).reshape(-1)
-        if a.shape[0] > self.n_components:
-            raise SynthesisError(f"{a.shape[0]} coefficients for a model of "
-                                 f"{self.n_components} eigen-motions")
-        if not np.all(np.isfinite(a)):
-            raise SynthesisError(f"coefficients {a.tolist()} contain NaN or infinity")
-        out = np.zeros(self.n_components)
-        out[:a.shape[0]] = a
-        return out
+        return self.eigenfunctions.full_scores(alpha)
 
     def _tau(self, tau: ArrayLike) -> FloatArray:
         t = np.asarray(tau, dtype=np.float64).reshape(-1)
@@ -299,14 +289,12 @@ class RobotMotionModel:
             ``(offset (S, J), rows (S * J, m))``: row ``s * J + j`` maps ``alpha`` to
             joint ``j`` at time ``tau[s]``.
         """
-        phi = self.basis.evaluate(self._tau(tau), derivative)
-        offset: FloatArray = (phi @ self.mean_coef.T) @ self.pose_components.T
+        t = self._tau(tau)
+        ef = self.eigenfunctions
+        offset: FloatArray = ef.mean(t, derivative) @ self.pose_components.T
         if derivative == 0:
             offset = offset + self.pose_mean
-        m, j, k = self.n_components, self.n_joints, self.basis.n_basis
-        joint_coef = np.einsum("mdk,jd->kjm", self.components_coef, self.pose_components)
-        rows: FloatArray = (phi @ joint_coef.reshape(k, j * m)).reshape(-1, m)
-        return offset, rows
+        return offset, ef.mapped_components(t, self.pose_components, derivative)
 
     def joint_curves(self, alpha: ArrayLike, tau: ArrayLike, derivative: int = 0) -> FloatArray:
         """Joint angles [rad] (or their ``r``-th derivative in tau), shape (S, J)."""
@@ -364,19 +352,7 @@ class RobotMotionModel:
                 or not np.all(np.isfinite(x)):
             raise SynthesisError(f"clip has shape {x.shape} (or non-finite values); expected "
                                  f"finite joint angles (T >= 4, {self.n_joints})")
-        s = self.n_samples
-        if self.settings.get("dtw", 0.0):
-            w = self.settings.get("dtw_window", float("nan"))
-            aligned = align(x, self.reference, s, periodic=self.periodic,
-                            window=None if np.isnan(w) else w).aligned
-        else:
-            aligned = resample(x, s, periodic=self.periodic)
-        reduced = (aligned - self.pose_mean) @ self.pose_components
-        coef = self.basis.fit(sample_times(s, self.periodic), reduced,
-                              float(self.settings.get("smoothing", 0.0)))
-        weighted = (coef - self.mean_coef) @ self.basis.gram()
-        out: FloatArray = self.components_coef.reshape(self.n_components, -1) @ weighted.ravel()
-        return out
+        return self.curve_space.project(x)[0]
 
     # -- reports and files --------------------------------------------------------------
 
@@ -390,7 +366,7 @@ class RobotMotionModel:
             "n_frames_total": int(self.clip_frames.sum()),
             "joint_names": list(self.joint_names),
             "pose_dims": int(self.pose_components.shape[1]),
-            "pose_pca": bool(self.settings.get("pose_pca", 0.0)),
+            "pose_pca": self.options.pose_pca,
             "n_components": self.n_components,
             "eigenvalues": [float(v) for v in self.eigenvalues],
             "energy": [float(v) for v in energy],
@@ -400,7 +376,7 @@ class RobotMotionModel:
             "n_basis": self.basis.n_basis,
             "n_samples": self.n_samples,
             "periodic": self.periodic,
-            "dtw": bool(self.settings.get("dtw", 0.0)),
+            "dtw": self.options.dtw,
             "clips": list(self.clip_names),
             "durations_s": [float(d) for d in self.durations],
             "mean_duration_s": self.mean_duration,

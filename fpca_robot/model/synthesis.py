@@ -82,6 +82,7 @@ class Synthesizer:
     def __init__(self, model: MotionModel) -> None:
         self.model = model
         self._u = model.pose.components_  # (D, d)
+        self._ef = model.eigenfunctions
         self._plans: dict[int, Plan] = {}
         scores = model.scores
         design = np.hstack([np.ones((scores.shape[0], 1)), scores])
@@ -106,9 +107,8 @@ class Synthesizer:
 
     def _make_plan(self, t: FloatArray) -> Plan:
         mod = self.model
-        phi = mod.basis.evaluate(t)
-        mean_red = phi @ mod.mean_coef.T  # (n, d)
-        comps_red = np.einsum("sk,mdk->msd", phi, mod.components_coef)  # (m, n, d)
+        mean_red = self._ef.mean(t)  # (n, d)
+        comps_red = self._ef.components(t)  # (m, n, d)
         mean_feat = mean_red @ self._u.T + mod.pose.mean_
         comps_feat = comps_red @ self._u.T
         m = mod.n_components
@@ -117,16 +117,7 @@ class Synthesizer:
 
     def full_alpha(self, alpha: ArrayLike) -> FloatArray:
         """Coefficients padded with zeros to length m (checked: finite, at most m)."""
-        a = np.asarray(alpha, dtype=np.float64).ravel()
-        m = self.n_components
-        if a.shape[0] > m:
-            raise SynthesisError(f"{a.shape[0]} coefficients given; the model has {m} "
-                                 "eigen-motions")
-        if not np.all(np.isfinite(a)):
-            raise SynthesisError(f"coefficients {a.tolist()} contain NaN or infinity")
-        if a.shape[0] < m:
-            a = np.concatenate([a, np.zeros(m - a.shape[0])])
-        return a
+        return self._ef.full_scores(alpha)
 
     # -- fast paths (arrays) ------------------------------------------------------------
 
@@ -160,11 +151,9 @@ class Synthesizer:
                                  f"({times.shape[0]}, {self.n_components}), finite")
         if mod.periodic:
             times = np.mod(times, 1.0)
-        phi = mod.basis.evaluate(np.clip(times, 0.0, 1.0))
-        comps = np.einsum("sk,mdk->smd", phi, mod.components_coef)  # (S, m, d)
         al = np.broadcast_to(self.full_alpha(a) if a.ndim <= 1 else a, (times.shape[0],
                                                                      self.n_components))
-        reduced = phi @ mod.mean_coef.T + np.einsum("sm,smd->sd", al, comps)
+        reduced = self._ef.curve_per_time(al, np.clip(times, 0.0, 1.0))
         return mod.pose.inverse_transform(reduced)
 
     # -- coefficients from constraints --------------------------------------------------
@@ -216,9 +205,9 @@ class Synthesizer:
                                      f"reduced dims {list(dims)}; the model has {d} dims")
             if not np.all(np.isfinite(pose)):
                 raise SynthesisError(f"key pose at {key.time} contains NaN or infinity")
-            phi = mod.basis.evaluate(np.asarray([key.time]))[0]
-            delta = np.einsum("k,mdk->dm", phi, mod.components_coef)  # (d, m)
-            mean = mod.mean_coef @ phi
+            at = np.asarray([key.time])
+            delta = self._ef.components(at)[:, 0, :].T  # (d, m)
+            mean = self._ef.mean(at)[0]
             rows.append(delta[list(dims)])
             rhs.append(pose - mean[list(dims)])
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)

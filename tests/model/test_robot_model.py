@@ -164,7 +164,7 @@ def test_save_load_round_trip(pose_model: RobotMotionModel, tmp_path: Path) -> N
     assert back.joint_names == pose_model.joint_names
     assert back.basis == pose_model.basis
     assert back.clip_names == pose_model.clip_names
-    assert back.settings == pytest.approx(pose_model.settings, nan_ok=True)
+    assert back.options == pose_model.options
     for field in ("pose_mean", "pose_components", "mean_coef", "components_coef",
                   "eigenvalues", "scores", "reference", "durations", "clip_frames"):
         assert np.array_equal(getattr(back, field), getattr(pose_model, field)), field
