@@ -29,8 +29,8 @@ from fpca_robot.fda.fpca import FPCA, Eigenfunctions
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fda.resample import resample, sample_times
 
-__all__ = ["CurveFit", "CurveOptions", "CurveSpace", "check_samples", "fit_curves",
-           "make_basis"]
+__all__ = ["CurveFit", "CurveOptions", "CurveSpace", "FittedCurves", "check_samples",
+           "fit_curves", "make_basis"]
 
 FloatArray = NDArray[np.float64]
 
@@ -169,6 +169,67 @@ class CurveSpace:
         """Scores (m,) of a new curve (T, D) and the aligned curve (s, D)."""
         aligned = self.align(x)
         return self.project_aligned(aligned), aligned
+
+
+class FittedCurves:
+    """The views a fitted model shares, from the pipeline arrays it stores.
+
+    A model class (a dataclass) mixes this in and has the attributes below, and
+    :meth:`pose_map`.
+
+    Attributes:
+        basis: the basis on normalised time [0, 1].
+        periodic: the curves are cycles.
+        n_samples: ``s``, samples per resampled curve.
+        reference: the DTW reference, shape (s, D).
+        mean_coef: mean curve coefficients in reduced space, shape (d, K).
+        components_coef: eigenfunction coefficients, shape (m, d, K).
+        eigenvalues: every nonzero FPCA eigenvalue, descending, shape (r,).
+        options: the fit options.
+    """
+
+    basis: Basis
+    periodic: bool
+    n_samples: int
+    reference: FloatArray
+    mean_coef: FloatArray
+    components_coef: FloatArray
+    eigenvalues: FloatArray
+    options: CurveOptions
+
+    def pose_map(self) -> tuple[FloatArray, FloatArray]:
+        """The pose mean (D,) and directions ``U`` (D, d) of the model."""
+        raise NotImplementedError
+
+    @property
+    def n_components(self) -> int:
+        """Number ``m`` of kept eigen-motions."""
+        return int(self.components_coef.shape[0])
+
+    @property
+    def energy(self) -> FloatArray:
+        """Energy fraction of every FPCA eigenvalue, shape (r,)."""
+        total = float(self.eigenvalues.sum())
+        out: FloatArray = self.eigenvalues / total if total > 0 else self.eigenvalues * 0.0
+        return out
+
+    @property
+    def times(self) -> FloatArray:
+        """The ``s`` normalised sample times of the aligned curves, shape (s,)."""
+        return sample_times(self.n_samples, self.periodic)
+
+    @property
+    def eigenfunctions(self) -> Eigenfunctions:
+        """Mean and eigen-motions in reduced space (d dims)."""
+        return Eigenfunctions(self.basis, self.mean_coef, self.components_coef)
+
+    @property
+    def curve_space(self) -> CurveSpace:
+        """The fitted pipeline that projects new curves."""
+        mean, comps = self.pose_map()
+        return CurveSpace(basis=self.basis, periodic=self.periodic, n_samples=self.n_samples,
+                          reference=self.reference, pose_mean=mean, pose_components=comps,
+                          eigenfunctions=self.eigenfunctions, options=self.options)
 
 
 @dataclass(frozen=True, eq=False)

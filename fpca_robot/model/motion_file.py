@@ -25,8 +25,8 @@ from fpca_robot.model.features import FeatureSpec
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
 
-__all__ = ["FORMAT", "VERSION", "check_shapes", "fpca_arrays", "fpca_fields", "load_model",
-           "model_fields", "read_npz", "save_model"]
+__all__ = ["FORMAT", "VERSION", "check_shapes", "clip_arrays", "clip_fields", "fpca_arrays",
+           "fpca_fields", "load_model", "model_fields", "read_npz", "save_model"]
 
 FORMAT = "fpca-robot-model"
 VERSION = 1
@@ -70,6 +70,23 @@ def fpca_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
     }
 
 
+def clip_arrays(model: Any) -> dict[str, NDArray[Any]]:
+    """The ``clip_names``, ``clip_frames`` and ``clip_durations`` arrays (both model kinds)."""
+    return {"clip_names": np.asarray(model.clip_names, dtype=np.str_),
+            "clip_frames": model.clip_frames, "clip_durations": model.durations}
+
+
+def clip_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
+    """The model constructor's ``clip_names``, ``clip_frames`` and ``durations``.
+
+    Raises:
+        KeyError: a field is missing.
+    """
+    return {"clip_names": [str(s) for s in data["clip_names"]],
+            "clip_frames": np.asarray(data["clip_frames"], dtype=np.int64),
+            "durations": np.asarray(data["clip_durations"], dtype=np.float64)}
+
+
 def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
     """Every array of the model file, by key."""
     out: dict[str, NDArray[Any]] = {"format": np.asarray(FORMAT),
@@ -80,9 +97,7 @@ def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
     out.update({
         **fpca_arrays(model),
         "fpca_reference_index": np.asarray(model.reference_index, dtype=np.int64),
-        "clip_names": np.asarray(model.clip_names, dtype=str),
-        "clip_frames": model.clip_frames,
-        "clip_durations": model.durations,
+        **clip_arrays(model),
         "clip_fps": model.fps,
         "clip_speeds": model.speeds,
         "clip_root_profiles": model.root_profiles,
@@ -184,10 +199,7 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
                                    data["pose_eigenvalues"])
         model = MotionModel(
             spec=spec, basis=basis, pose=pose, **fpca_fields(data),
-            reference_index=int(data["fpca_reference_index"]),
-            clip_names=[str(s) for s in data["clip_names"]],
-            clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
-            durations=np.asarray(data["clip_durations"], dtype=np.float64),
+            reference_index=int(data["fpca_reference_index"]), **clip_fields(data),
             fps=np.asarray(data["clip_fps"], dtype=np.float64),
             speeds=np.asarray(data["clip_speeds"], dtype=np.float64),
             root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),

@@ -22,10 +22,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError
 from fpca_robot.fda.basis import Basis
-from fpca_robot.fda.fpca import Eigenfunctions
-from fpca_robot.fda.pipeline import CurveSpace, check_samples, fit_curves, make_basis
+from fpca_robot.fda.pipeline import FittedCurves, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
-from fpca_robot.fda.resample import resample, sample_times
+from fpca_robot.fda.resample import resample
 from fpca_robot.model.features import ClipFeatures, FeatureSpec, up_forward_axes
 from fpca_robot.model.options import MotionFitOptions
 from fpca_robot.motion.motion import Motion
@@ -68,7 +67,7 @@ def check_motions(motions: Sequence[Motion], n_basis: int) -> None:
 
 
 @dataclass(eq=False)
-class MotionModel:
+class MotionModel(FittedCurves):
     """A fitted functional-PCA model of a family of motions.
 
     Attributes:
@@ -185,39 +184,13 @@ class MotionModel:
     # -- properties ---------------------------------------------------------------------
 
     @property
-    def n_components(self) -> int:
-        """Number ``m`` of kept eigen-motions."""
-        return int(self.components_coef.shape[0])
-
-    @property
     def pose_dims(self) -> int:
         """Reduced pose dimension ``d``."""
         return int(self.pose.n_components_)
 
-    @property
-    def energy(self) -> FloatArray:
-        """Energy fraction of every FPCA eigenvalue, shape (r,)."""
-        total = float(self.eigenvalues.sum())
-        out: FloatArray = self.eigenvalues / total if total > 0 else self.eigenvalues * 0.0
-        return out
-
-    @property
-    def times(self) -> FloatArray:
-        """The ``s`` normalised sample times of the aligned clips, shape (s,)."""
-        return sample_times(self.n_samples, self.periodic)
-
-    @property
-    def eigenfunctions(self) -> Eigenfunctions:
-        """Mean and eigen-motions in reduced pose space (d dims)."""
-        return Eigenfunctions(self.basis, self.mean_coef, self.components_coef)
-
-    @property
-    def curve_space(self) -> CurveSpace:
-        """The fitted pipeline that projects new clips' features."""
-        return CurveSpace(basis=self.basis, periodic=self.periodic, n_samples=self.n_samples,
-                          reference=self.reference, pose_mean=self.pose.mean_,
-                          pose_components=self.pose.components_,
-                          eigenfunctions=self.eigenfunctions, options=self.options)
+    def pose_map(self) -> tuple[FloatArray, FloatArray]:
+        """The pose PCA's mean (D,) and directions ``U`` (D, d)."""
+        return self.pose.mean_, self.pose.components_
 
     # -- projection ---------------------------------------------------------------------
 

@@ -20,6 +20,8 @@ from fpca_robot.fda.basis import Basis
 from fpca_robot.fileio import save_npz_atomic
 from fpca_robot.model.motion_file import (
     check_shapes,
+    clip_arrays,
+    clip_fields,
     fpca_arrays,
     fpca_fields,
     model_fields,
@@ -45,8 +47,7 @@ def save_robot_model(model: RobotMotionModel, path: str | os.PathLike[str]) -> N
         "joint_names": np.asarray(model.joint_names, dtype=np.str_),
         "pose_mean": model.pose_mean, "pose_components": model.pose_components,
         "pose_eigenvalues": model.pose_eigenvalues, **fpca_arrays(model),
-        "clip_names": np.asarray(model.clip_names, dtype=np.str_),
-        "clip_frames": model.clip_frames, "clip_durations": model.durations,
+        **clip_arrays(model),
     }
     arrays.update({f"basis_{k}": v for k, v in model.basis.to_dict().items()})
     arrays.update(options_arrays(model.options))
@@ -102,15 +103,13 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
                 raise ModelFileError(f"field {key} has dtype {data[key].dtype} and shape "
                                      f"{data[key].shape}, expected a 1-D array of strings")
         basis = Basis.from_dict({k[6:]: v for k, v in data.items() if k.startswith("basis_")})
+        clips = clip_fields(data)
         model = RobotMotionModel(
             joint_names=tuple(str(s) for s in data["joint_names"]), basis=basis,
             pose_mean=np.asarray(data["pose_mean"], dtype=np.float64),
             pose_components=np.asarray(data["pose_components"], dtype=np.float64),
             pose_eigenvalues=np.asarray(data["pose_eigenvalues"], dtype=np.float64),
-            **fpca_fields(data),
-            clip_names=tuple(str(s) for s in data["clip_names"]),
-            clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
-            durations=np.asarray(data["clip_durations"], dtype=np.float64),
+            **fpca_fields(data), clip_names=tuple(clips.pop("clip_names")), **clips,
             options=read_options(RobotFitOptions, data))
     _check_shapes(model, name)
     return model

@@ -33,8 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
 from fpca_robot.fda.basis import Basis
-from fpca_robot.fda.fpca import Eigenfunctions
-from fpca_robot.fda.pipeline import CurveSpace, check_samples, fit_curves, make_basis
+from fpca_robot.fda.pipeline import FittedCurves, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.model.options import RobotFitOptions
 from fpca_robot.robot.trajectory import Trajectory
@@ -83,7 +82,7 @@ def _check_clips(clips: Sequence[ArrayLike], joint_names: Sequence[str],
 
 
 @dataclass(eq=False)
-class RobotMotionModel:
+class RobotMotionModel(FittedCurves):
     """A fitted functional-PCA model of robot joint trajectories.
 
     Attributes:
@@ -210,11 +209,6 @@ class RobotMotionModel:
     # -- properties ---------------------------------------------------------------------
 
     @property
-    def n_components(self) -> int:
-        """Number ``m`` of kept eigen-motions."""
-        return int(self.components_coef.shape[0])
-
-    @property
     def n_joints(self) -> int:
         """Number ``J`` of joints."""
         return len(self.joint_names)
@@ -230,18 +224,9 @@ class RobotMotionModel:
         """Mean duration [s] of the training clips (the default synthesis duration)."""
         return float(self.durations.mean())
 
-    @property
-    def eigenfunctions(self) -> Eigenfunctions:
-        """Mean and eigen-motions in reduced space (d dims)."""
-        return Eigenfunctions(self.basis, self.mean_coef, self.components_coef)
-
-    @property
-    def curve_space(self) -> CurveSpace:
-        """The fitted pipeline that projects new joint trajectories."""
-        return CurveSpace(basis=self.basis, periodic=self.periodic, n_samples=self.n_samples,
-                          reference=self.reference, pose_mean=self.pose_mean,
-                          pose_components=self.pose_components,
-                          eigenfunctions=self.eigenfunctions, options=self.options)
+    def pose_map(self) -> tuple[FloatArray, FloatArray]:
+        """The pose mean (J,) and directions ``U`` (J, d) (identity without pose PCA)."""
+        return self.pose_mean, self.pose_components
 
     # -- synthesis ----------------------------------------------------------------------
 
@@ -358,8 +343,7 @@ class RobotMotionModel:
 
     def info(self) -> dict[str, Any]:
         """A summary with stable keys (the ``robot-fit --json`` report)."""
-        total = float(self.eigenvalues.sum())
-        energy = self.eigenvalues / total if total > 0 else self.eigenvalues * 0.0
+        energy = self.energy
         return {
             "kind": "robot",
             "n_clips": len(self.clip_names),
