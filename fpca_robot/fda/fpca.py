@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
 from fpca_robot.fda.basis import Basis
+from fpca_robot.fda.checks import as_floats
 from fpca_robot.fda.svd import principal_axes
 
 __all__ = ["FPCA", "Eigenfunctions"]
@@ -71,7 +72,8 @@ class Eigenfunctions:
         Raises:
             SynthesisError: more than ``m`` scores, or non-finite ones.
         """
-        a = np.asarray(scores, dtype=np.float64).reshape(-1)
+        a = as_floats(scores, "coefficients", SynthesisError,
+                      expected="a vector of numbers").reshape(-1)
         m = self.n_components
         if a.shape[0] > m:
             raise SynthesisError(f"{a.shape[0]} coefficients given; the model has {m} "

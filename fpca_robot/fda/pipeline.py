@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError
 from fpca_robot.fda.basis import Basis, BSplineBasis, FourierBasis
+from fpca_robot.fda.checks import as_floats
 from fpca_robot.fda.dtw import align, medoid
 from fpca_robot.fda.fpca import FPCA, Eigenfunctions
 from fpca_robot.fda.posepca import PosePCA
@@ -161,8 +162,17 @@ class CurveSpace:
         return out
 
     def project_aligned(self, aligned: ArrayLike) -> FloatArray:
-        """Scores (m,) of an aligned, resampled curve (s, D)."""
-        coef = self.basis.fit(self.times, self.reduce(aligned), self.options.smoothing)
+        """Scores (m,) of an aligned, resampled curve (s, D).
+
+        Raises:
+            FitError: another shape, or values that are not finite numbers.
+        """
+        arr = as_floats(aligned, "aligned curve", FitError)
+        want = (self.n_samples, self.pose_mean.shape[0])
+        if arr.shape != want:
+            raise FitError(f"aligned curve has shape {arr.shape}; expected {want} "
+                           "(samples, dimensions of the model)")
+        coef = self.basis.fit(self.times, self.reduce(arr), self.options.smoothing)
         return self.eigenfunctions.project(coef)
 
     def project(self, x: ArrayLike) -> tuple[FloatArray, FloatArray]:

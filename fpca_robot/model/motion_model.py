@@ -155,7 +155,11 @@ class MotionModel(FittedCurves):
              pose_energy: float | None, n_components: int | None) -> MotionModel:
         proto = make_basis(basis, n_basis)
         s = check_samples(n_samples, n_basis)
-        clips = list(motions)
+        try:
+            clips = list(motions)
+        except TypeError:
+            raise FitError(f"motions {motions!r}: expected a sequence of Motion clips"
+                           ) from None
         check_motions(clips, n_basis)
         if options.cycles:
             clips = _cut_cycles(clips, n_basis)

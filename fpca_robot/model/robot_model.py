@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
 from fpca_robot.fda.basis import Basis
+from fpca_robot.fda.checks import as_floats, positive_number
 from fpca_robot.fda.pipeline import FittedCurves, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.model.options import RobotFitOptions
@@ -41,6 +42,7 @@ from fpca_robot.robot.trajectory import Trajectory
 __all__ = ["RobotMotionModel", "clip_duration"]
 
 FloatArray = NDArray[np.float64]
+_MAX_FRAMES = 10_000_000  # about 90 hours at 30 fps
 
 
 def clip_duration(n_frames: int, fps: float, periodic: bool) -> float:
@@ -60,13 +62,14 @@ def _check_clips(clips: Sequence[ArrayLike], joint_names: Sequence[str],
         raise FitError(f"joint names {list(joint_names)} are empty or repeat a name")
     if len(clips) < 2:
         raise FitError(f"{len(clips)} trajectory(ies) to fit; the model needs at least 2")
-    dur = np.asarray(durations, dtype=np.float64).reshape(-1)
+    dur = as_floats(durations, "durations", FitError,
+                    expected="one positive number per trajectory").reshape(-1)
     if dur.shape != (len(clips),) or not np.all(np.isfinite(dur) & (dur > 0)):
         raise FitError(f"durations {dur.tolist()} [s]: expected {len(clips)} positive "
                        "numbers, one per trajectory")
     out = []
     for name, clip in zip(names, clips, strict=True):
-        q = np.asarray(clip, dtype=np.float64)
+        q = as_floats(clip, f"{name}: joint angles", FitError, expected=f"(T, {j}) numbers")
         if q.ndim != 2 or q.shape[1] != j:
             raise FitError(f"{name}: joint angles have shape {q.shape}; expected (T, {j}) "
                            f"for joints {list(joint_names)}")
@@ -239,7 +242,7 @@ class RobotMotionModel(FittedCurves):
         return self.eigenfunctions.full_scores(alpha)
 
     def _tau(self, tau: ArrayLike) -> FloatArray:
-        t = np.asarray(tau, dtype=np.float64).reshape(-1)
+        t = as_floats(tau, "normalised times", SynthesisError).reshape(-1)
         if not np.all(np.isfinite(t)):
             raise SynthesisError("normalised times contain NaN or infinity")
         if self.periodic:
@@ -300,9 +303,8 @@ class RobotMotionModel(FittedCurves):
             SynthesisError: a non-positive duration, rate or cycle count, several cycles
                 of a non-periodic model, or fewer than 2 frames.
         """
-        for label, value in (("duration", duration), ("fps", fps)):
-            if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
-                raise SynthesisError(f"{label} {value!r} is not a positive number")
+        duration = positive_number(duration, "duration", SynthesisError)
+        fps = positive_number(fps, "fps", SynthesisError)
         if isinstance(cycles, bool) or not isinstance(cycles, (int, np.integer)) or cycles < 1:
             raise SynthesisError(f"cycles {cycles!r} is not an integer >= 1")
         if not self.periodic and cycles != 1:
@@ -310,8 +312,9 @@ class RobotMotionModel(FittedCurves):
                                  "it plays once")
         n = int(round(cycles * duration * fps)) if self.periodic \
             else int(round(duration * fps)) + 1
-        if n < 2:
-            raise SynthesisError(f"{duration:g} s at {fps:g} fps gives {n} frame(s); need 2")
+        if not 2 <= n <= _MAX_FRAMES:
+            raise SynthesisError(f"{duration:g} s at {fps:g} fps gives {n:.6g} frame(s); "
+                                 f"expected 2 to {_MAX_FRAMES}")
         t = np.arange(n, dtype=np.float64) / float(fps)
         tau = np.mod(t / duration, 1.0) if self.periodic else np.minimum(t / duration, 1.0)
         return t, tau
@@ -332,7 +335,7 @@ class RobotMotionModel(FittedCurves):
 
     def project(self, q: ArrayLike) -> FloatArray:
         """Coefficients (m,) of a new clip of joint angles [rad], shape (T, J)."""
-        x = np.asarray(q, dtype=np.float64)
+        x = as_floats(q, "clip", SynthesisError, expected="joint angles (T, J)")
         if x.ndim != 2 or x.shape[1] != self.n_joints or x.shape[0] < 4 \
                 or not np.all(np.isfinite(x)):
             raise SynthesisError(f"clip has shape {x.shape} (or non-finite values); expected "

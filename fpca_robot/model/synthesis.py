@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
+from fpca_robot.fda.checks import as_floats
 from fpca_robot.fda.resample import resample, sample_times
 from fpca_robot.model.features import up_forward_axes
 from fpca_robot.model.motion_model import MotionModel
@@ -140,8 +141,11 @@ class Synthesizer:
         ``alpha`` is (m,) or one row per time (S, m).
         """
         mod = self.model
-        times = np.asarray(t, dtype=np.float64)
-        a = np.asarray(alpha, dtype=np.float64)
+        times = as_floats(t, "times", SynthesisError, expected="normalised times (S,)")
+        a = as_floats(alpha, "coefficients", SynthesisError, expected="(m,) or (S, m)")
+        if a.ndim > 2:
+            raise SynthesisError(f"coefficients have shape {a.shape}; expected (m,) or "
+                                 f"({times.shape[0]}, {self.n_components})")
         if times.ndim != 1 or not np.all(np.isfinite(times)):
             raise SynthesisError(f"times have shape {times.shape} or are not finite; "
                                  "expected finite normalised times (S,)")
@@ -196,9 +200,11 @@ class Synthesizer:
         d = mod.pose_dims
         rows, rhs = [], []
         for key in keys:
-            if not (np.isfinite(key.time) and 0.0 <= key.time <= 1.0):
+            if isinstance(key.time, (bool, np.bool_)) or not isinstance(
+                    key.time, (int, float, np.integer, np.floating)) \
+                    or not (np.isfinite(key.time) and 0.0 <= key.time <= 1.0):
                 raise SynthesisError(f"key pose time {key.time!r} is outside [0, 1]")
-            pose = np.asarray(key.pose, dtype=np.float64).ravel()
+            pose = as_floats(key.pose, f"key pose at {key.time}", SynthesisError).ravel()
             dims = tuple(range(pose.shape[0])) if key.dims is None else key.dims
             if len(dims) != pose.shape[0] or not dims or max(dims) >= d or min(dims) < 0:
                 raise SynthesisError(f"key pose at {key.time}: {pose.shape[0]} values for "
@@ -281,8 +287,12 @@ class Synthesizer:
         """
         mod = self.model
         up, fwd, left = up_forward_axes(mod.spec.skeleton.up_axis)
-        t = np.asarray(tau, dtype=np.float64)
-        v = np.broadcast_to(np.asarray(speed, dtype=np.float64), t.shape)
+        t = as_floats(tau, "phases", SynthesisError, expected="phases (F,)")
+        v = as_floats(speed, "speeds", SynthesisError, expected="speeds (F,) or one speed")
+        if t.ndim != 1 or v.shape not in ((), t.shape):
+            raise SynthesisError(f"phases {t.shape} and speeds {v.shape}: expected (F,) and "
+                                 "(F,) or one speed")
+        v = np.broadcast_to(v, t.shape)
         profile = mod.root_profiles.mean(axis=0)  # (s, 3): forward residual, up, lateral
         phase = np.mod(t, 1.0) if mod.periodic else np.clip(t, 0.0, 1.0)
         prof = resample(profile, t.shape[0], periodic=mod.periodic, warp=phase)
