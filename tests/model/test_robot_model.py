@@ -262,3 +262,21 @@ def test_robot_synth_command_writes_trajectory(model: RobotMotionModel, tmp_path
     np.testing.assert_allclose(rep["alpha"], model.scores[1])
     expected = model.synthesize(model.scores[1], fps=50, cycles=2)
     assert np.array_equal(traj.q, expected.q)
+
+
+def test_malformed_inputs_raise_the_package_errors(model: RobotMotionModel) -> None:
+    q = [np.zeros((20, 2)), np.ones((20, 2))]
+    with pytest.raises(FitError, match=r"durations \['x', 'x'\]: expected one positive number"):
+        RobotMotionModel.fit(q, ["a", "b"], ["x", "x"])
+    with pytest.raises(FitError, match=r"clip_000: joint angles .*expected \(T, 2\) numbers"):
+        RobotMotionModel.fit([[[0.0, 1.0], [1.0]]] * 2, ["a", "b"], [1.0, 1.0])
+    with pytest.raises(FitError, match="option dtw_window 1.5"):
+        RobotMotionModel.fit(q, ["a", "b"], [1.0, 1.0], dtw=True, dtw_window=1.5)
+    with pytest.raises(SynthesisError, match="normalised times .*'a'"):
+        model.linear_map(["a"])
+    with pytest.raises(SynthesisError, match="clip .*expected joint angles"):
+        model.project([["a"] * model.n_joints] * 10)
+    with pytest.raises(SynthesisError, match="fps 'fast' is not a positive number"):
+        model.synthesize([0.0], fps="fast")  # type: ignore[arg-type]
+    with pytest.raises(SynthesisError, match="gives 3e\\+301 frame\\(s\\); expected 2 to"):
+        model.frame_times(1e300, 30.0)

@@ -1,3 +1,8 @@
+"""Synthesis from a model of the built-in gait family (no real mocap needed).
+
+The last test runs on real walk cycles where ``../shared/mocap`` is present.
+"""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -5,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpca_robot.demo.family import generate_family
 from fpca_robot.errors import SynthesisError
+from fpca_robot.model.features import up_forward_axes
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.synthesis import KeyPose, Synthesizer
 from fpca_robot.motion.bvh import read_bvh, write_bvh
@@ -13,9 +20,15 @@ from fpca_robot.motion.motion import Motion
 
 
 @pytest.fixture(scope="module")
-def model(bandai_dir: Path) -> MotionModel:
-    clips = [read_bvh(bandai_dir / f"dataset-2_walk_normal_{i:03d}.bvh") for i in (1, 2, 3)]
-    return MotionModel.fit(clips, cycles=True)
+def model() -> MotionModel:
+    return MotionModel.fit(generate_family(clips_per_family=2, seed=3), n_components=6)
+
+
+def _forward(m: Motion) -> np.ndarray:
+    """The pelvis (root joint) position along the forward axis [m], shape (T,)."""
+    _, fwd, _ = up_forward_axes(m.skeleton.up_axis)
+    out: np.ndarray = m.translations[:, 0, fwd] * m.skeleton.unit_m
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -102,8 +115,9 @@ def test_key_pose_from_a_feature_vector_and_rotations(syn: Synthesizer) -> None:
 
 
 def test_transition_is_continuous_at_the_joins(syn: Synthesizer, model: MotionModel) -> None:
-    a0, a1 = model.scores[0], model.scores[-1]
-    tau, alpha = syn.transition(a0, a1, 4, 30.0, model.durations[0], model.durations[-1])
+    iw, ij = model.clip_names.index("walk_000"), model.clip_names.index("jog_000")
+    a0, a1 = model.scores[iw], model.scores[ij]
+    tau, alpha = syn.transition(a0, a1, 4, 30.0, model.durations[iw], model.durations[ij])
     assert np.allclose(alpha[0], a0) and np.all(np.diff(tau) > 0) and tau[-1] < 4
     assert np.allclose(alpha[-1], a1, atol=0.01 * np.abs(a1 - a0).max())
     eps = 1e-7
@@ -118,8 +132,7 @@ def test_transition_is_continuous_at_the_joins(syn: Synthesizer, model: MotionMo
     joins = np.flatnonzero(np.diff(np.floor(tau)) > 0)
     assert steps[joins].max() < 3 * np.median(steps)
     assert m.n_frames == tau.shape[0]
-    fwd = m.translations[:, 1, 2]
-    assert np.all(np.diff(fwd) > 0)
+    assert np.all(np.diff(_forward(m)) > 0)
 
 
 def test_synthesized_motion_writes_and_reads_back(syn: Synthesizer, tmp_path: Path) -> None:
@@ -131,10 +144,19 @@ def test_synthesized_motion_writes_and_reads_back(syn: Synthesizer, tmp_path: Pa
     assert back.n_frames == motion.n_frames
     assert np.abs(back.rotations - motion.rotations).max() < 1e-6
     assert np.abs(back.translations - motion.translations).max() < 1e-4
-    # Root: forward travel at the regressed speed for 2.4 s; pelvis at walking height.
-    travel = (motion.translations[-1, 1, 2] - motion.translations[0, 1, 2]) * 0.01
-    assert 0.8 * 2.4 < travel < 1.5 * 2.4
-    assert 0.7 < np.mean(motion.translations[:, 1, 1]) * 0.01 < 1.1
+
+
+def test_a_training_walk_resynthesized_travels_at_its_speed(syn: Synthesizer) -> None:
+    model = syn.model
+    i = model.clip_names.index("walk_000")
+    motion = syn.motion(model.scores[i], fps=60.0, cycles=3)
+    # The walk's measured speed (from its pelvis path) and the resynthesis agree within
+    # the regression's error; the pelvis stays at walking height.
+    speed = (_forward(motion)[-1] - _forward(motion)[0]) / (motion.n_frames - 1) * 60.0
+    assert speed == pytest.approx(model.speeds[i] * model.spec.skeleton.unit_m, rel=0.15)
+    assert 0.8 < speed < 2.0
+    up, _, _ = up_forward_axes(model.spec.skeleton.up_axis)
+    assert 0.7 < np.mean(motion.translations[:, 0, up]) < 1.1
 
 
 def test_bad_requests_raise(syn: Synthesizer) -> None:
@@ -164,10 +186,35 @@ def test_root_path_keeps_the_stride_when_the_duration_changes(syn: Synthesizer) 
     assert slow.n_frames == pytest.approx(2 * base.n_frames, abs=3)
 
     def travel(m: Motion) -> float:
-        return float(m.translations[-1, 1, 2] - m.translations[0, 1, 2])
+        return float(_forward(m)[-1] - _forward(m)[0])
 
     per_frame_base = travel(base) / (base.n_frames - 1)
     per_frame_slow = travel(slow) / (slow.n_frames - 1)
     assert per_frame_slow == pytest.approx(per_frame_base / 2, rel=0.05)
     speed_mps = syn.speed(a) * syn.model.spec.skeleton.unit_m
-    assert travel(base) * 0.01 == pytest.approx(speed_mps * base.duration, rel=0.1)
+    assert travel(base) == pytest.approx(speed_mps * base.duration, rel=0.1)
+
+
+def test_real_walk_cycles_synthesize_at_walking_speed(bandai_dir: Path) -> None:
+    clips = [read_bvh(bandai_dir / f"dataset-2_walk_normal_{i:03d}.bvh") for i in (1, 2, 3)]
+    syn = Synthesizer(MotionModel.fit(clips, cycles=True))
+    motion = syn.motion(syn.model.scores[1][:3], duration=1.2, fps=60.0, cycles=2)
+    # Forward travel at about 1 m/s for 2.4 s; pelvis (joint 1 of this skeleton) at
+    # walking height [cm].
+    travel = (motion.translations[-1, 1, 2] - motion.translations[0, 1, 2]) * 0.01
+    assert 0.8 * 2.4 < travel < 1.5 * 2.4
+    assert 0.7 < np.mean(motion.translations[:, 1, 1]) * 0.01 < 1.1
+
+
+def test_malformed_inputs_raise_synthesis_errors_that_name_them(syn: Synthesizer) -> None:
+    m = syn.n_components
+    with pytest.raises(SynthesisError, match="coefficients .*'x'.*expected a vector of numbers"):
+        syn.features(["x"])
+    with pytest.raises(SynthesisError, match=rf"shape \(2, 2, 2\); expected \(m,\) or \(2, {m}\)"):
+        syn.features_at(np.zeros((2, 2, 2)), [0.1, 0.2])
+    with pytest.raises(SynthesisError, match="key pose time 'a' is outside"):
+        syn.alpha_from_key_poses([KeyPose("a", np.zeros(2))])  # type: ignore[arg-type]
+    with pytest.raises(SynthesisError, match=r"phases \(5,\) and speeds \(3,\)"):
+        syn.root_path(np.zeros(5), np.zeros(3), 30.0)
+    with pytest.raises(SynthesisError, match="speeds 'fast'"):
+        syn.root_path(np.zeros(5), "fast", 30.0)  # type: ignore[arg-type]
