@@ -130,34 +130,67 @@ def test_stats_json_says_how_each_stream_ended(demo: tuple[Path, dict[str, Any]]
         assert twin["sim_time_s"] > 1.0
 
 
-def test_transition_runs_from_the_walk_to_the_jog(demo: tuple[Path, dict[str, Any]]) -> None:
+def _nearest_clip(model: Any, motion: Any) -> str:
+    """The training clip whose scores are nearest those of ``motion`` projected."""
+    scores, _ = model.project(motion)
+    return str(model.clip_names[int(np.argmin(np.linalg.norm(model.scores - scores, axis=1)))])
+
+
+def test_transition_bvh_starts_as_a_walk_and_ends_as_a_jog(
+        demo: tuple[Path, dict[str, Any]]) -> None:
+    """Recomputed from the written files: the model and the transition's BVH."""
+    from fpca_robot.model.features import up_forward_axes
     from fpca_robot.model.motion_file import load_model
+    from fpca_robot.motion.bvh import read_bvh
 
-    out, summary = demo
+    out, _ = demo
     model = load_model(out / "model.npz")
-    syn = summary["synthesis"]["walk_to_jog"]
+    motion = read_bvh(out / "walk_to_jog.bvh")
     names = list(model.clip_names)
-    np.testing.assert_allclose(syn["alpha_from"], model.scores[names.index("walk_000")])
-    np.testing.assert_allclose(syn["alpha_to"], model.scores[names.index("jog_000")])
-    assert syn["cycles"] == 4
+    walk = int(round(model.durations[names.index("walk_000")] * motion.fps))
+    jog = int(round(model.durations[names.index("jog_000")] * motion.fps))
+    first, last = motion.slice(0, walk), motion.slice(motion.n_frames - jog, motion.n_frames)
+    assert _nearest_clip(model, first).startswith("walk")
+    assert _nearest_clip(model, last).startswith("jog")
+    # The pelvis speeds up from walking to jogging pace [m/s].
+    _, fwd, _ = up_forward_axes(motion.skeleton.up_axis)
+
+    def speed(m: Any) -> float:
+        x = m.translations[:, 0, fwd] * m.skeleton.unit_m
+        return float((x[-1] - x[0]) / (m.n_frames - 1) * m.fps)
+
+    assert 0.8 < speed(first) < 1.8 and speed(last) > 1.4 * speed(first)
 
 
-def test_stair_step_alpha_is_pinv_delta_p(demo: tuple[Path, dict[str, Any]]) -> None:
-    """The stair step's coefficients solve eq. 13 for the upstairs clip's key pose."""
+def test_stair_step_bvh_passes_through_the_upstairs_key_pose(
+        demo: tuple[Path, dict[str, Any]]) -> None:
+    """The stair step solves eq. 13 for the upstairs clip's key pose; checked on its BVH."""
     from fpca_robot.demo.family import generate_clip
     from fpca_robot.model.motion_file import load_model
+    from fpca_robot.model.synthesis import Synthesizer
+    from fpca_robot.motion.bvh import read_bvh
 
     out, summary = demo
     model = load_model(out / "model.npz")
+    syn = Synthesizer(model)
     key = summary["synthesis"]["stair_step"]
-    clip = generate_clip("upstairs", seed=0, clip_index=0, fps=60.0)
-    p = model.pose.transform(model.spec.transform(clip).features[key["key_frame"]])
-    phi = model.basis.evaluate(np.array([key["key_time"]]))[0]
-    delta = np.einsum("k,mdk->dm", phi, model.components_coef)
-    expected = np.linalg.pinv(delta) @ (p - model.mean_coef @ phi)
-    np.testing.assert_allclose(key["alpha"], expected, atol=1e-9)
     assert 0.0 < key["key_time"] < 1.0
-    assert key["key_pose_max_miss_deg"] < 15.0
+    clip = generate_clip("upstairs", seed=0, clip_index=0, fps=60.0)
+    target = model.spec.transform(clip).features[key["key_frame"]]
+    p = model.pose.transform(target)
+    ef = model.eigenfunctions
+    at = np.array([key["key_time"]])
+    delta = ef.components(at)[:, 0, :].T
+    alpha = np.linalg.pinv(delta) @ (p - ef.mean(at)[0])
+    stair = read_bvh(out / "stair_step.bvh")
+    per = stair.n_frames // DemoOptions().stair_cycles
+    frame = int(round(key["key_time"] * per))
+    feats = model.spec.transform(stair).features
+    # The written frame is the synthesis of the recomputed coefficients at its time...
+    expected = syn.features_at(alpha, np.array([frame / per]))[0]
+    assert np.degrees(np.abs(feats[frame] - expected).max()) < 1.0
+    # ...and within 15 deg of the key pose of the upstairs clip.
+    assert np.degrees(np.abs(feats[frame] - target).max()) < 15.0
 
 
 def test_interrupt_during_streaming_is_safe(tmp_path: Path) -> None:
