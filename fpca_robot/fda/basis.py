@@ -13,10 +13,10 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, ModelFileError
+from fpca_robot.fda.lstsq import solve_coefficients
 
 __all__ = ["Basis", "BSplineBasis", "FourierBasis"]
 
@@ -150,36 +150,8 @@ class Basis:
             raise FitError(f"value at index {idx} is {values[idx]}; expected a finite number")
         if not (np.isfinite(smoothing) and smoothing >= 0.0):
             raise FitError(f"smoothing {smoothing!r} is not a finite number >= 0")
-        # Samples on the last axis group: (S, M) with M = N * d.
-        if values.ndim == 1:
-            rhs = values[:, None]
-        elif values.ndim == 2:
-            rhs = values
-        else:
-            rhs = values.transpose(1, 0, 2).reshape(n_s, -1)
-        phi = self.evaluate(times)
-        if smoothing == 0.0:
-            q, r = np.linalg.qr(phi)
-            sv = np.linalg.svd(r, compute_uv=False)
-            rank = int(np.count_nonzero(sv > sv[0] * n_s * np.finfo(np.float64).eps))
-            if rank < k:
-                raise FitError(f"the {n_s} sample times determine only {rank} of {k} basis "
-                               "coefficients (repeated times?); use distinct times or "
-                               "fewer basis functions")
-            coef = scipy.linalg.solve_triangular(r, q.T @ rhs, check_finite=False)
-        else:
-            normal = phi.T @ phi + smoothing * self.penalty(penalty_derivative)
-            try:
-                coef = scipy.linalg.solve(normal, phi.T @ rhs, assume_a="pos")
-            except (np.linalg.LinAlgError, scipy.linalg.LinAlgError) as exc:
-                raise FitError(f"penalized normal equations are singular ({exc}); use "
-                               "distinct sample times or fewer basis functions") from exc
-        if values.ndim == 1:
-            return np.ascontiguousarray(coef[:, 0])
-        if values.ndim == 2:
-            return np.ascontiguousarray(coef.T)
-        n, d = values.shape[0], values.shape[2]
-        return np.ascontiguousarray(coef.reshape(k, n, d).transpose(1, 2, 0))
+        penalty = self.penalty(penalty_derivative) if smoothing != 0.0 else None
+        return solve_coefficients(self.evaluate(times), values, smoothing, penalty)
 
     def to_dict(self) -> dict[str, NDArray[Any]]:
         """The basis as plain arrays (numbers and a string), for an ``.npz`` file."""

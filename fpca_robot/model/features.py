@@ -27,6 +27,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, ModelFileError
+from fpca_robot.model.pelvis import (
+    ancestors,
+    descends_from,
+    pelvis_index,
+    raw_quaternions,
+    up_forward,
+    up_forward_axes,
+)
 from fpca_robot.motion.motion import Motion, Skeleton
 from fpca_robot.motion.quaternions import matrix_to_quat_fast as _matrix_to_quat
 from fpca_robot.motion.quaternions import quat_conj as _conj
@@ -39,85 +47,6 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 _CONSTANT_TOL = 1e-9  # [rad]: a joint that never moves further than this is constant
-
-
-def up_forward_axes(up_axis: str) -> tuple[int, int, int]:
-    """Axis indices (up, forward, left) of a world frame with ``up_axis`` "Y" or "Z"."""
-    return (1, 2, 0) if up_axis == "Y" else (2, 0, 1)
-
-
-def _up_forward(skeleton: Skeleton) -> tuple[int, int, int]:
-    return up_forward_axes(skeleton.up_axis)
-
-
-def _pelvis_index(skeleton: Skeleton) -> int:
-    from fpca_robot.errors import RetargetError
-    from fpca_robot.motion.skeletons import role_index
-
-    try:
-        return role_index(skeleton, "pelvis")
-    except RetargetError:
-        return 0
-
-
-def _ancestors(skeleton: Skeleton, joint: int) -> list[int]:
-    """Joints from the root down to ``joint`` (inclusive)."""
-    chain = [joint]
-    while skeleton.parents[chain[-1]] >= 0:
-        chain.append(int(skeleton.parents[chain[-1]]))
-    return chain[::-1]
-
-
-def _descends_from(skeleton: Skeleton, joint: int, ancestor: int) -> bool:
-    while joint >= 0:
-        if joint == ancestor:
-            return True
-        joint = int(skeleton.parents[joint])
-    return False
-
-
-def _pelvis_world(motion: Motion, pelvis: int) -> tuple[FloatArray, FloatArray]:
-    """World rotation (T, 3, 3) and position (T, 3) of the pelvis."""
-    chain = _ancestors(motion.skeleton, pelvis)
-    rot = motion.rotations[:, chain[0]]
-    pos = motion.translations[:, chain[0]]
-    for j in chain[1:]:
-        pos = pos + np.einsum("tij,tj->ti", rot, motion.translations[:, j])
-        rot = rot @ motion.rotations[:, j]
-    return rot, pos
-
-
-def _heading(motion: Motion, pos: FloatArray) -> float:
-    """Angle [rad] of the pelvis travel (first to last frame) from forward toward left.
-
-    0 for a clip that travels less than 5 cm (no direction to remove).
-    """
-    _, fwd, left = _up_forward(motion.skeleton)
-    travel = pos[-1] - pos[0]
-    if np.hypot(travel[fwd], travel[left]) * motion.skeleton.unit_m < 0.05:
-        return 0.0
-    return float(np.arctan2(travel[left], travel[fwd]))
-
-
-def _raw(motion: Motion, pelvis: int,
-         joints: list[int]) -> tuple[FloatArray, float, FloatArray]:
-    """Quaternions, heading and root path of one motion.
-
-    Returns:
-        quaternions (T, n, 4) of ``joints`` (the pelvis heading-free in the world), the
-        heading [rad] and the root path (T, 3).
-    """
-    rot, pos = _pelvis_world(motion, pelvis)
-    up = _up_forward(motion.skeleton)[0]
-    heading = _heading(motion, pos)
-    yaw = axis_rotation(-heading, up)
-    mats = motion.rotations[:, joints].copy()
-    for k, j in enumerate(joints):
-        if j == pelvis:
-            mats[:, k] = yaw @ rot
-    root = (pos - pos[0]) @ yaw.T
-    root[:, up] = pos[:, up]
-    return _matrix_to_quat(mats), heading, root
 
 
 @dataclass(frozen=True)
@@ -206,11 +135,11 @@ class FeatureSpec:
                                f"{list(m.skeleton.names[:3])}) differs from "
                                f"{motions[0].name}'s ({skel.n_joints} joints, first "
                                f"{list(skel.names[:3])})")
-        pelvis = _pelvis_index(skel)
-        chain = _ancestors(skel, pelvis)[:-1]
+        pelvis = pelvis_index(skel)
+        chain = ancestors(skel, pelvis)[:-1]
         cand = [pelvis] + [j for j in range(skel.n_joints)
-                           if j != pelvis and _descends_from(skel, j, pelvis)]
-        raws = [_raw(m, pelvis, cand) for m in motions]
+                           if j != pelvis and descends_from(skel, j, pelvis)]
+        raws = [raw_quaternions(m, pelvis, cand) for m in motions]
         allq = np.concatenate([r[0] for r in raws], axis=0)  # (sum T, len(cand), 4)
         refs = np.stack([quat_mean(allq[:, k]) for k in range(len(cand))])
         rel = quat_mul(_conj(refs)[None], allq)
@@ -254,7 +183,7 @@ class FeatureSpec:
             FitError: the motion's skeleton is not the spec's.
         """
         self._check_motion(motion)
-        q, heading, root = _raw(motion, self.pelvis, [int(j) for j in self.joints])
+        q, heading, root = raw_quaternions(motion, self.pelvis, [int(j) for j in self.joints])
         return self._clip(motion, q, heading, root)
 
     def _clip(self, motion: Motion, q: FloatArray, heading: float,
@@ -283,7 +212,7 @@ class FeatureSpec:
             raise FitError(f"joint rotations have shape {r.shape}; expected (T, {j}, 3, 3) "
                            f"or ({j}, 3, 3)")
         world = r[:, self.pelvis]
-        for a in _ancestors(self.skeleton, self.pelvis)[-2::-1]:
+        for a in ancestors(self.skeleton, self.pelvis)[-2::-1]:
             world = r[:, a] @ world
         mats = r[:, self.joints].copy()
         mats[:, self.joints == self.pelvis] = world[:, None]
@@ -325,13 +254,13 @@ class FeatureSpec:
         rotations = np.broadcast_to(self.constant_rotations, (t,) + self.constant_rotations.shape)
         rotations = rotations.copy()
         translations = np.broadcast_to(self.translations, (t, skel.n_joints, 3)).copy()
-        chain = _ancestors(skel, self.pelvis)[:-1]
+        chain = ancestors(skel, self.pelvis)[:-1]
         above_rot = np.eye(3)
         above_pos = np.zeros(3)
         for j in chain:
             above_pos = above_pos + above_rot @ translations[0, j]
             above_rot = above_rot @ rotations[0, j]
-        up = _up_forward(skel)[0]
+        up = up_forward(skel)[0]
         yaw = axis_rotation(heading, up)
         for k, j in enumerate(self.joints):
             rotations[:, j] = mats[:, k]

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from fpca_robot.errors import FitError, ModelFileError
-from fpca_robot.model.features import FeatureSpec, _pelvis_world
+from fpca_robot.model.features import FeatureSpec
+from fpca_robot.model.pelvis import pelvis_world
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.motion import Motion, Skeleton
 from fpca_robot.motion.quaternions import quat_exp, quat_log
@@ -64,8 +65,8 @@ def test_round_trip_motion_features_motion(walks: list[Motion]) -> None:
         assert np.abs(rot[:, below] - motion.rotations[:, below]).max() < 1e-9
         # joint_Root never rotates: the pelvis's local rotation comes back too.
         assert np.abs(rot[:, :2] - motion.rotations[:, :2]).max() < 1e-9
-        r0, p0 = _pelvis_world(motion, spec.pelvis)
-        r1, p1 = _pelvis_world(back, spec.pelvis)
+        r0, p0 = pelvis_world(motion, spec.pelvis)
+        r1, p1 = pelvis_world(back, spec.pelvis)
         assert np.abs(r0 - r1).max() < 1e-9
         assert np.abs((p0 - p0[0]) - (p1 - p1[0])).max() < 1e-9
         assert np.abs(p0[:, 1] - p1[:, 1]).max() < 1e-9
