@@ -26,7 +26,8 @@ from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
 
 __all__ = ["FORMAT", "VERSION", "check_shapes", "clip_arrays", "clip_fields", "fpca_arrays",
-           "fpca_fields", "load_model", "model_fields", "read_npz", "save_model"]
+           "fpca_fields", "float_fields", "load_model", "model_fields", "read_npz", "save_model",
+           "shared_shapes"]
 
 FORMAT = "fpca-robot-model"
 VERSION = 1
@@ -68,6 +69,15 @@ def fpca_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
         "scores": np.asarray(data["fpca_scores"], dtype=np.float64),
         "reference": np.asarray(data["fpca_reference"], dtype=np.float64),
     }
+
+
+def float_fields(data: dict[str, NDArray[Any]], keys: dict[str, str]) -> dict[str, Any]:
+    """Constructor arguments read as float64 arrays: ``{argument: file key}``.
+
+    Raises:
+        KeyError: a field is missing.
+    """
+    return {arg: np.asarray(data[key], dtype=np.float64) for arg, key in keys.items()}
 
 
 def clip_arrays(model: Any) -> dict[str, NDArray[Any]]:
@@ -171,6 +181,28 @@ def check_shapes(name: str, expected: dict[str, tuple[tuple[int, ...], tuple[int
             raise ModelFileError(f"{name}: field {key} has shape {got}, expected {want}")
 
 
+def shared_shapes(model: Any, d: int, dim: int) -> dict[str, tuple[tuple[int, ...],
+                                                                     tuple[int, ...]]]:
+    """The shape checks of the ``fpca_*`` and ``clip_*`` fields both model files have.
+
+    Args:
+        model: a human or robot model just built from a file.
+        d: its reduced pose dimension.
+        dim: its curve dimension (features or joints).
+
+    Returns:
+        by field key, (its shape, the shape it must have), for :func:`check_shapes`.
+    """
+    k, m, s, n = model.basis.n_basis, model.n_components, model.n_samples, len(
+        model.clip_names)
+    return {"fpca_mean_coef": (model.mean_coef.shape, (d, k)),
+            "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
+            "fpca_scores": (model.scores.shape, (n, m)),
+            "fpca_reference": (model.reference.shape, (s, dim)),
+            "clip_frames": (model.clip_frames.shape, (n,)),
+            "clip_durations": (model.durations.shape, (n,))}
+
+
 def load_model(path: str | os.PathLike[str]) -> MotionModel:
     """Read a model file.
 
@@ -200,26 +232,18 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
         model = MotionModel(
             spec=spec, basis=basis, pose=pose, **fpca_fields(data),
             reference_index=int(data["fpca_reference_index"]), **clip_fields(data),
-            fps=np.asarray(data["clip_fps"], dtype=np.float64),
-            speeds=np.asarray(data["clip_speeds"], dtype=np.float64),
-            root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),
+            **float_fields(data, {k: f"clip_{k}" for k in ("fps", "speeds", "root_profiles")}),
             options=read_options(MotionFitOptions, data))
     _check_shapes(model, name)
     return model
 
 
 def _check_shapes(model: MotionModel, name: str) -> None:
-    d, k = model.pose_dims, model.basis.n_basis
     m, s, dim = model.n_components, model.n_samples, model.spec.n_features
     n = len(model.clip_names)
     expected = {
         "pose_mean": (model.pose.mean_.shape, (dim,)),
-        "fpca_mean_coef": (model.mean_coef.shape, (d, k)),
-        "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
-        "fpca_scores": (model.scores.shape, (n, m)),
-        "fpca_reference": (model.reference.shape, (s, dim)),
-        "clip_frames": (model.clip_frames.shape, (n,)),
-        "clip_durations": (model.durations.shape, (n,)),
+        **shared_shapes(model, model.pose_dims, dim),
         "clip_fps": (model.fps.shape, (n,)),
         "clip_speeds": (model.speeds.shape, (n,)),
         "clip_root_profiles": (model.root_profiles.shape, (n, s, 3)),

@@ -22,10 +22,12 @@ from fpca_robot.model.motion_file import (
     check_shapes,
     clip_arrays,
     clip_fields,
+    float_fields,
     fpca_arrays,
     fpca_fields,
     model_fields,
     read_npz,
+    shared_shapes,
 )
 from fpca_robot.model.options import RobotFitOptions, options_arrays, read_options
 from fpca_robot.model.robot_model import RobotMotionModel
@@ -35,7 +37,8 @@ __all__ = ["FORMAT", "VERSION", "load_robot_model", "read_format", "save_robot_m
 FORMAT = "fpca-robot-robot-model"
 VERSION = 1
 HUMAN_FORMAT = "fpca-robot-model"
-_FLOAT_FIELDS = ("pose_mean", "pose_components", "pose_eigenvalues", "fpca_mean_coef",
+_POSE_FIELDS = ("pose_mean", "pose_components", "pose_eigenvalues")
+_FLOAT_FIELDS = (*_POSE_FIELDS, "fpca_mean_coef",
                  "fpca_components_coef", "fpca_eigenvalues", "fpca_scores", "fpca_reference",
                  "clip_durations")
 
@@ -106,28 +109,21 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
         clips = clip_fields(data)
         model = RobotMotionModel(
             joint_names=tuple(str(s) for s in data["joint_names"]), basis=basis,
-            pose_mean=np.asarray(data["pose_mean"], dtype=np.float64),
-            pose_components=np.asarray(data["pose_components"], dtype=np.float64),
-            pose_eigenvalues=np.asarray(data["pose_eigenvalues"], dtype=np.float64),
-            **fpca_fields(data), clip_names=tuple(clips.pop("clip_names")), **clips,
+            **float_fields(data, {k: k for k in _POSE_FIELDS}), **fpca_fields(data),
+            clip_names=tuple(clips.pop("clip_names")), **clips,
             options=read_options(RobotFitOptions, data))
     _check_shapes(model, name)
     return model
 
 
 def _check_shapes(model: RobotMotionModel, name: str) -> None:
-    j, k = model.n_joints, model.basis.n_basis
+    j = model.n_joints
     d = model.pose_components.shape[1] if model.pose_components.ndim == 2 else -1
-    m, s, n = model.n_components, model.n_samples, len(model.clip_names)
+    m, n = model.n_components, len(model.clip_names)
     expected = {
         "pose_mean": (model.pose_mean.shape, (j,)),
         "pose_components": (model.pose_components.shape, (j, d)),
-        "fpca_mean_coef": (model.mean_coef.shape, (d, k)),
-        "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
-        "fpca_scores": (model.scores.shape, (n, m)),
-        "fpca_reference": (model.reference.shape, (s, j)),
-        "clip_frames": (model.clip_frames.shape, (n,)),
-        "clip_durations": (model.durations.shape, (n,)),
+        **shared_shapes(model, d, j),
     }
     check_shapes(name, expected)
     if m < 1 or d < 1 or model.eigenvalues.shape[0] < m or n < 1:
