@@ -33,6 +33,7 @@ from fpca_robot.demo.family import generate_clip
 from fpca_robot.errors import FpcaRobotError
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.motion import Motion
+from fpca_robot.retarget import retarget
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.scene import prepare
 from fpca_robot.validation.report import Thresholds
@@ -64,7 +65,7 @@ def _one(name: str, motion: Motion, periodic: bool, robot: Any) -> dict[str, Any
     row: dict[str, Any] = {"clip": name}
     start = time.perf_counter()
     try:
-        res = balanced_retarget(motion, robot, periodic=periodic, torque_scale=True)
+        res = retarget(motion, robot, "ik", periodic=periodic, torque_scale=True, balance=True)
     except FpcaRobotError as exc:
         row["error"] = str(exc)
         return row
@@ -143,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.perturb:
         cfg = dataclasses.replace(balance_config(robot), cycles=6)
         motion = generate_clip("walk", seed=0, clip_index=0, n_cycles=1, fps=30.0)
-        res = balanced_retarget(motion, robot, periodic=True, torque_scale=True, config=cfg)
+        res = balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
+                               periodic=True, torque_scale=True, config=cfg)
         pert = perturbation_report(robot, res.trajectory, args.perturb, seed=1,
                                    stabilizer=True)
         dur = pert["runs"][0]["duration_s"]

@@ -17,6 +17,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("fpca_robot", "hw", "sim")
+MAX_MODULE_LINES = 450
 MAX_ROOT_MODULES = 8
 
 
@@ -123,6 +124,10 @@ def test_the_graph_sees_lazy_imports() -> None:
     assert "hw.emulator" in graph["fpca_robot.twin.servo_twin"]
 
 
+def test_no_import_circles() -> None:
+    assert _cycles(import_graph()) == []
+
+
 def test_cycle_finder_finds_a_circle() -> None:
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
@@ -143,6 +148,12 @@ def test_the_motion_side_needs_no_mujoco() -> None:
     bad = sorted(f"{m} imports {d}" for m, deps in graph.items() if m.startswith(rooms)
                  for d in deps if d.split(".")[0] in ("sim", "mujoco", "hw"))
     assert bad == []
+
+
+def test_modules_are_small() -> None:
+    big = {name: n for name, path in _source_files().items()
+           if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert big == {}
 
 
 def test_the_package_root_is_small() -> None:

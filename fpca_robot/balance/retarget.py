@@ -20,7 +20,7 @@ feed-forward (:mod:`~fpca_robot.balance.compliance`; physics playback drives
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -32,12 +32,11 @@ from fpca_robot.retarget.calibration import Calibration
 from fpca_robot.retarget.clearance import clear_arms
 from fpca_robot.retarget.ik import FootTargets, foot_errors, robot_legs
 from fpca_robot.retarget.limits import apply_limits
+from fpca_robot.retarget.result import RetargetResult, joint_limits
+from fpca_robot.retarget.smoothing import smoothed_trajectory
 from fpca_robot.retarget.torque_scale import MAX_SLOWDOWN, torque_time_scale
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
-
-if TYPE_CHECKING:
-    from fpca_robot.retarget import RetargetResult
 
 __all__ = ["balanced_retarget"]
 
@@ -54,7 +53,8 @@ def _plan_targets(res: BalanceResult) -> FootTargets:
     return FootTargets(pos, {s: np.tile(np.eye(3), (n, 1, 1)) for s in SIDES}, 1.0)
 
 
-def balanced_retarget(motion: Motion, robot: RobotConfig, *, solver: str = "batch",
+def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult, *,
+                      solver: str = "batch",
                       calib: Calibration | None = None, periodic: bool = False,
                       smooth: bool = False, torque_scale: bool = False,
                       torque_max_slowdown: float = MAX_SLOWDOWN,
@@ -64,6 +64,8 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, *, solver: str = "batc
     Args:
         motion: the human walk.
         robot: the robot config (with its ``[balance]`` table).
+        source: the walk retargeted by IK (``retarget(motion, robot, "ik", periodic=...)``),
+            whose contacts, footsteps and arms the plan starts from.
         solver: IK solver of the source retargeting.
         calib: a calibration to reuse.
         periodic: the motion is one cycle; the plan repeats it ``cycles`` times.
@@ -75,10 +77,8 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, *, solver: str = "batc
     Raises:
         RetargetError: the walk cannot be balanced (see :func:`balance_walk`).
     """
-    from fpca_robot.retarget import RetargetResult, _smoothed, joint_limits, retarget
-
     cfg = config or balance_config(robot)
-    src = retarget(motion, robot, "ik", solver=solver, calib=calib, periodic=periodic)
+    src = source
     calib = src.calibration
     legs = robot_legs(robot, calib)
     limits = joint_limits(robot)
@@ -96,7 +96,7 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, *, solver: str = "batc
             "max_abduction_rad": arms.max_abduction_rad,
             "min_distance_m": arms.min_distance_m}}
         if smooth:
-            traj = _smoothed(traj, robot, legs, False, extra)
+            traj = smoothed_trajectory(traj, robot, legs, False, extra)
         offset = res.trajectory.goal_offset
         if offset is not None and offset.shape == traj.q.shape:
             lower, upper = robot.position_limits()

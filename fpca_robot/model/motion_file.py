@@ -12,7 +12,7 @@ import os
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,16 +22,15 @@ from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fileio import save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
+from fpca_robot.model.motion_model import MotionModel
+from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
 
-if TYPE_CHECKING:
-    from fpca_robot.model.motion_model import MotionModel
-
-__all__ = ["FORMAT", "VERSION", "check_shapes", "fpca_arrays", "fpca_fields", "load_model",
-           "model_fields", "read_npz", "save_model"]
+__all__ = ["FORMAT", "VERSION", "check_shapes", "clip_arrays", "clip_fields", "fpca_arrays",
+           "fpca_fields", "float_fields", "load_model", "model_fields", "read_npz", "save_model",
+           "shared_shapes"]
 
 FORMAT = "fpca-robot-model"
 VERSION = 1
-_SETTINGS = ("dtw", "smoothing", "beta", "cycles", "dtw_window")
 
 
 def fpca_arrays(model: Any) -> dict[str, NDArray[Any]]:
@@ -72,6 +71,32 @@ def fpca_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
     }
 
 
+def float_fields(data: dict[str, NDArray[Any]], keys: dict[str, str]) -> dict[str, Any]:
+    """Constructor arguments read as float64 arrays: ``{argument: file key}``.
+
+    Raises:
+        KeyError: a field is missing.
+    """
+    return {arg: np.asarray(data[key], dtype=np.float64) for arg, key in keys.items()}
+
+
+def clip_arrays(model: Any) -> dict[str, NDArray[Any]]:
+    """The ``clip_names``, ``clip_frames`` and ``clip_durations`` arrays (both model kinds)."""
+    return {"clip_names": np.asarray(model.clip_names, dtype=np.str_),
+            "clip_frames": model.clip_frames, "clip_durations": model.durations}
+
+
+def clip_fields(data: dict[str, NDArray[Any]]) -> dict[str, Any]:
+    """The model constructor's ``clip_names``, ``clip_frames`` and ``durations``.
+
+    Raises:
+        KeyError: a field is missing.
+    """
+    return {"clip_names": [str(s) for s in data["clip_names"]],
+            "clip_frames": np.asarray(data["clip_frames"], dtype=np.int64),
+            "durations": np.asarray(data["clip_durations"], dtype=np.float64)}
+
+
 def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
     """Every array of the model file, by key."""
     out: dict[str, NDArray[Any]] = {"format": np.asarray(FORMAT),
@@ -82,15 +107,12 @@ def model_arrays(model: MotionModel) -> dict[str, NDArray[Any]]:
     out.update({
         **fpca_arrays(model),
         "fpca_reference_index": np.asarray(model.reference_index, dtype=np.int64),
-        "clip_names": np.asarray(model.clip_names, dtype=str),
-        "clip_frames": model.clip_frames,
-        "clip_durations": model.durations,
+        **clip_arrays(model),
         "clip_fps": model.fps,
         "clip_speeds": model.speeds,
         "clip_root_profiles": model.root_profiles,
     })
-    out.update({f"set_{k}": np.asarray(float(model.settings.get(k, np.nan)))
-                for k in _SETTINGS})
+    out.update(options_arrays(model.options))
     return out
 
 
@@ -159,6 +181,28 @@ def check_shapes(name: str, expected: dict[str, tuple[tuple[int, ...], tuple[int
             raise ModelFileError(f"{name}: field {key} has shape {got}, expected {want}")
 
 
+def shared_shapes(model: Any, d: int, dim: int) -> dict[str, tuple[tuple[int, ...],
+                                                                     tuple[int, ...]]]:
+    """The shape checks of the ``fpca_*`` and ``clip_*`` fields both model files have.
+
+    Args:
+        model: a human or robot model just built from a file.
+        d: its reduced pose dimension.
+        dim: its curve dimension (features or joints).
+
+    Returns:
+        by field key, (its shape, the shape it must have), for :func:`check_shapes`.
+    """
+    k, m, s, n = model.basis.n_basis, model.n_components, model.n_samples, len(
+        model.clip_names)
+    return {"fpca_mean_coef": (model.mean_coef.shape, (d, k)),
+            "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
+            "fpca_scores": (model.scores.shape, (n, m)),
+            "fpca_reference": (model.reference.shape, (s, dim)),
+            "clip_frames": (model.clip_frames.shape, (n,)),
+            "clip_durations": (model.durations.shape, (n,))}
+
+
 def load_model(path: str | os.PathLike[str]) -> MotionModel:
     """Read a model file.
 
@@ -166,8 +210,6 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
         ModelFileError: missing, corrupt, truncated, foreign (no or another ``format``),
             another version, or arrays that disagree.
     """
-    from fpca_robot.model.motion_model import MotionModel
-
     name = os.fspath(path)
     data = read_npz(name)
     fmt = str(data["format"]) if "format" in data and data["format"].ndim == 0 else None
@@ -189,30 +231,19 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
                                    data["pose_eigenvalues"])
         model = MotionModel(
             spec=spec, basis=basis, pose=pose, **fpca_fields(data),
-            reference_index=int(data["fpca_reference_index"]),
-            clip_names=[str(s) for s in data["clip_names"]],
-            clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
-            durations=np.asarray(data["clip_durations"], dtype=np.float64),
-            fps=np.asarray(data["clip_fps"], dtype=np.float64),
-            speeds=np.asarray(data["clip_speeds"], dtype=np.float64),
-            root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),
-            settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
+            reference_index=int(data["fpca_reference_index"]), **clip_fields(data),
+            **float_fields(data, {k: f"clip_{k}" for k in ("fps", "speeds", "root_profiles")}),
+            options=read_options(MotionFitOptions, data))
     _check_shapes(model, name)
     return model
 
 
 def _check_shapes(model: MotionModel, name: str) -> None:
-    d, k = model.pose_dims, model.basis.n_basis
     m, s, dim = model.n_components, model.n_samples, model.spec.n_features
     n = len(model.clip_names)
     expected = {
         "pose_mean": (model.pose.mean_.shape, (dim,)),
-        "fpca_mean_coef": (model.mean_coef.shape, (d, k)),
-        "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
-        "fpca_scores": (model.scores.shape, (n, m)),
-        "fpca_reference": (model.reference.shape, (s, dim)),
-        "clip_frames": (model.clip_frames.shape, (n,)),
-        "clip_durations": (model.durations.shape, (n,)),
+        **shared_shapes(model, model.pose_dims, dim),
         "clip_fps": (model.fps.shape, (n,)),
         "clip_speeds": (model.speeds.shape, (n,)),
         "clip_root_profiles": (model.root_profiles.shape, (n, s, 3)),

@@ -10,7 +10,7 @@ model file (format ``"fpca-robot-model"``) is recognised and refused by name.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,22 +20,25 @@ from fpca_robot.fda.basis import Basis
 from fpca_robot.fileio import save_npz_atomic
 from fpca_robot.model.motion_file import (
     check_shapes,
+    clip_arrays,
+    clip_fields,
+    float_fields,
     fpca_arrays,
     fpca_fields,
     model_fields,
     read_npz,
+    shared_shapes,
 )
-
-if TYPE_CHECKING:
-    from fpca_robot.model.robot_model import RobotMotionModel
+from fpca_robot.model.options import RobotFitOptions, options_arrays, read_options
+from fpca_robot.model.robot_model import RobotMotionModel
 
 __all__ = ["FORMAT", "VERSION", "load_robot_model", "read_format", "save_robot_model"]
 
 FORMAT = "fpca-robot-robot-model"
 VERSION = 1
 HUMAN_FORMAT = "fpca-robot-model"
-_SETTINGS = ("dtw", "dtw_window", "smoothing", "beta", "pose_pca")
-_FLOAT_FIELDS = ("pose_mean", "pose_components", "pose_eigenvalues", "fpca_mean_coef",
+_POSE_FIELDS = ("pose_mean", "pose_components", "pose_eigenvalues")
+_FLOAT_FIELDS = (*_POSE_FIELDS, "fpca_mean_coef",
                  "fpca_components_coef", "fpca_eigenvalues", "fpca_scores", "fpca_reference",
                  "clip_durations")
 
@@ -47,12 +50,10 @@ def save_robot_model(model: RobotMotionModel, path: str | os.PathLike[str]) -> N
         "joint_names": np.asarray(model.joint_names, dtype=np.str_),
         "pose_mean": model.pose_mean, "pose_components": model.pose_components,
         "pose_eigenvalues": model.pose_eigenvalues, **fpca_arrays(model),
-        "clip_names": np.asarray(model.clip_names, dtype=np.str_),
-        "clip_frames": model.clip_frames, "clip_durations": model.durations,
+        **clip_arrays(model),
     }
     arrays.update({f"basis_{k}": v for k, v in model.basis.to_dict().items()})
-    arrays.update({f"set_{k}": np.asarray(float(model.settings.get(k, np.nan)))
-                   for k in _SETTINGS})
+    arrays.update(options_arrays(model.options))
     save_npz_atomic(path, **arrays)
 
 
@@ -90,8 +91,6 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
             including a human-motion model), another version, or arrays that disagree
             (the message names the file and the field).
     """
-    from fpca_robot.model.robot_model import RobotMotionModel
-
     name = os.fspath(path)
     data = read_npz(name, "robot model")
     _check_format(name, data)
@@ -107,33 +106,24 @@ def load_robot_model(path: str | os.PathLike[str]) -> RobotMotionModel:
                 raise ModelFileError(f"field {key} has dtype {data[key].dtype} and shape "
                                      f"{data[key].shape}, expected a 1-D array of strings")
         basis = Basis.from_dict({k[6:]: v for k, v in data.items() if k.startswith("basis_")})
+        clips = clip_fields(data)
         model = RobotMotionModel(
             joint_names=tuple(str(s) for s in data["joint_names"]), basis=basis,
-            pose_mean=np.asarray(data["pose_mean"], dtype=np.float64),
-            pose_components=np.asarray(data["pose_components"], dtype=np.float64),
-            pose_eigenvalues=np.asarray(data["pose_eigenvalues"], dtype=np.float64),
-            **fpca_fields(data),
-            clip_names=tuple(str(s) for s in data["clip_names"]),
-            clip_frames=np.asarray(data["clip_frames"], dtype=np.int64),
-            durations=np.asarray(data["clip_durations"], dtype=np.float64),
-            settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
+            **float_fields(data, {k: k for k in _POSE_FIELDS}), **fpca_fields(data),
+            clip_names=tuple(clips.pop("clip_names")), **clips,
+            options=read_options(RobotFitOptions, data))
     _check_shapes(model, name)
     return model
 
 
 def _check_shapes(model: RobotMotionModel, name: str) -> None:
-    j, k = model.n_joints, model.basis.n_basis
+    j = model.n_joints
     d = model.pose_components.shape[1] if model.pose_components.ndim == 2 else -1
-    m, s, n = model.n_components, model.n_samples, len(model.clip_names)
+    m, n = model.n_components, len(model.clip_names)
     expected = {
         "pose_mean": (model.pose_mean.shape, (j,)),
         "pose_components": (model.pose_components.shape, (j, d)),
-        "fpca_mean_coef": (model.mean_coef.shape, (d, k)),
-        "fpca_components_coef": (model.components_coef.shape, (m, d, k)),
-        "fpca_scores": (model.scores.shape, (n, m)),
-        "fpca_reference": (model.reference.shape, (s, j)),
-        "clip_frames": (model.clip_frames.shape, (n,)),
-        "clip_durations": (model.durations.shape, (n,)),
+        **shared_shapes(model, d, j),
     }
     check_shapes(name, expected)
     if m < 1 or d < 1 or model.eigenvalues.shape[0] < m or n < 1:

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import FitError, SynthesisError
+from fpca_robot.fda.checks import as_floats
 from fpca_robot.fda.resample import resample, sample_times
 from fpca_robot.model.features import up_forward_axes
 from fpca_robot.model.motion_model import MotionModel
@@ -82,6 +83,7 @@ class Synthesizer:
     def __init__(self, model: MotionModel) -> None:
         self.model = model
         self._u = model.pose.components_  # (D, d)
+        self._ef = model.eigenfunctions
         self._plans: dict[int, Plan] = {}
         scores = model.scores
         design = np.hstack([np.ones((scores.shape[0], 1)), scores])
@@ -106,9 +108,8 @@ class Synthesizer:
 
     def _make_plan(self, t: FloatArray) -> Plan:
         mod = self.model
-        phi = mod.basis.evaluate(t)
-        mean_red = phi @ mod.mean_coef.T  # (n, d)
-        comps_red = np.einsum("sk,mdk->msd", phi, mod.components_coef)  # (m, n, d)
+        mean_red = self._ef.mean(t)  # (n, d)
+        comps_red = self._ef.components(t)  # (m, n, d)
         mean_feat = mean_red @ self._u.T + mod.pose.mean_
         comps_feat = comps_red @ self._u.T
         m = mod.n_components
@@ -117,16 +118,7 @@ class Synthesizer:
 
     def full_alpha(self, alpha: ArrayLike) -> FloatArray:
         """Coefficients padded with zeros to length m (checked: finite, at most m)."""
-        a = np.asarray(alpha, dtype=np.float64).ravel()
-        m = self.n_components
-        if a.shape[0] > m:
-            raise SynthesisError(f"{a.shape[0]} coefficients given; the model has {m} "
-                                 "eigen-motions")
-        if not np.all(np.isfinite(a)):
-            raise SynthesisError(f"coefficients {a.tolist()} contain NaN or infinity")
-        if a.shape[0] < m:
-            a = np.concatenate([a, np.zeros(m - a.shape[0])])
-        return a
+        return self._ef.full_scores(alpha)
 
     # -- fast paths (arrays) ------------------------------------------------------------
 
@@ -149,8 +141,11 @@ class Synthesizer:
         ``alpha`` is (m,) or one row per time (S, m).
         """
         mod = self.model
-        times = np.asarray(t, dtype=np.float64)
-        a = np.asarray(alpha, dtype=np.float64)
+        times = as_floats(t, "times", SynthesisError, expected="normalised times (S,)")
+        a = as_floats(alpha, "coefficients", SynthesisError, expected="(m,) or (S, m)")
+        if a.ndim > 2:
+            raise SynthesisError(f"coefficients have shape {a.shape}; expected (m,) or "
+                                 f"({times.shape[0]}, {self.n_components})")
         if times.ndim != 1 or not np.all(np.isfinite(times)):
             raise SynthesisError(f"times have shape {times.shape} or are not finite; "
                                  "expected finite normalised times (S,)")
@@ -160,11 +155,9 @@ class Synthesizer:
                                  f"({times.shape[0]}, {self.n_components}), finite")
         if mod.periodic:
             times = np.mod(times, 1.0)
-        phi = mod.basis.evaluate(np.clip(times, 0.0, 1.0))
-        comps = np.einsum("sk,mdk->smd", phi, mod.components_coef)  # (S, m, d)
         al = np.broadcast_to(self.full_alpha(a) if a.ndim <= 1 else a, (times.shape[0],
                                                                      self.n_components))
-        reduced = phi @ mod.mean_coef.T + np.einsum("sm,smd->sd", al, comps)
+        reduced = self._ef.curve_per_time(al, np.clip(times, 0.0, 1.0))
         return mod.pose.inverse_transform(reduced)
 
     # -- coefficients from constraints --------------------------------------------------
@@ -207,18 +200,20 @@ class Synthesizer:
         d = mod.pose_dims
         rows, rhs = [], []
         for key in keys:
-            if not (np.isfinite(key.time) and 0.0 <= key.time <= 1.0):
+            if isinstance(key.time, (bool, np.bool_)) or not isinstance(
+                    key.time, (int, float, np.integer, np.floating)) \
+                    or not (np.isfinite(key.time) and 0.0 <= key.time <= 1.0):
                 raise SynthesisError(f"key pose time {key.time!r} is outside [0, 1]")
-            pose = np.asarray(key.pose, dtype=np.float64).ravel()
+            pose = as_floats(key.pose, f"key pose at {key.time}", SynthesisError).ravel()
             dims = tuple(range(pose.shape[0])) if key.dims is None else key.dims
             if len(dims) != pose.shape[0] or not dims or max(dims) >= d or min(dims) < 0:
                 raise SynthesisError(f"key pose at {key.time}: {pose.shape[0]} values for "
                                      f"reduced dims {list(dims)}; the model has {d} dims")
             if not np.all(np.isfinite(pose)):
                 raise SynthesisError(f"key pose at {key.time} contains NaN or infinity")
-            phi = mod.basis.evaluate(np.asarray([key.time]))[0]
-            delta = np.einsum("k,mdk->dm", phi, mod.components_coef)  # (d, m)
-            mean = mod.mean_coef @ phi
+            at = np.asarray([key.time])
+            delta = self._ef.components(at)[:, 0, :].T  # (d, m)
+            mean = self._ef.mean(at)[0]
             rows.append(delta[list(dims)])
             rhs.append(pose - mean[list(dims)])
         a_mat, b_vec = np.vstack(rows), np.concatenate(rhs)
@@ -292,8 +287,12 @@ class Synthesizer:
         """
         mod = self.model
         up, fwd, left = up_forward_axes(mod.spec.skeleton.up_axis)
-        t = np.asarray(tau, dtype=np.float64)
-        v = np.broadcast_to(np.asarray(speed, dtype=np.float64), t.shape)
+        t = as_floats(tau, "phases", SynthesisError, expected="phases (F,)")
+        v = as_floats(speed, "speeds", SynthesisError, expected="speeds (F,) or one speed")
+        if t.ndim != 1 or v.shape not in ((), t.shape):
+            raise SynthesisError(f"phases {t.shape} and speeds {v.shape}: expected (F,) and "
+                                 "(F,) or one speed")
+        v = np.broadcast_to(v, t.shape)
         profile = mod.root_profiles.mean(axis=0)  # (s, 3): forward residual, up, lateral
         phase = np.mod(t, 1.0) if mod.periodic else np.clip(t, 0.0, 1.0)
         prof = resample(profile, t.shape[0], periodic=mod.periodic, warp=phase)

@@ -23,7 +23,6 @@ closed at the wrap and limited, retimed and smoothed around it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,16 +47,15 @@ from fpca_robot.retarget.ik import (
     solve_ik,
 )
 from fpca_robot.retarget.limits import (
-    JointLimits,
-    LimitReport,
     apply_limits,
     retime,
     retime_periodic,
     retime_trajectory,
 )
 from fpca_robot.retarget.mapping import map_angles
+from fpca_robot.retarget.result import RetargetResult, joint_limits
 from fpca_robot.retarget.root import root_path
-from fpca_robot.retarget.smoothing import acceleration_bounds, close_cycle, limit_acceleration
+from fpca_robot.retarget.smoothing import close_cycle, smoothed_trajectory
 from fpca_robot.retarget.torque_scale import MAX_SLOWDOWN, torque_time_scale
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
@@ -67,67 +65,6 @@ __all__ = ["METHODS", "RetargetResult", "joint_limits", "retarget"]
 FloatArray = NDArray[np.float64]
 
 METHODS = ("map", "ik")
-
-
-def joint_limits(robot: RobotConfig) -> JointLimits:
-    """The robot's position and velocity limits as a :class:`JointLimits`."""
-    lower, upper = robot.position_limits()
-    return JointLimits(robot.joint_names, lower, upper, robot.velocity_limits())
-
-
-@dataclass(frozen=True, eq=False)
-class RetargetResult:
-    """A retargeted motion and how it was obtained.
-
-    Attributes:
-        trajectory: the robot trajectory, inside the limits.
-        report: what the limits changed.
-        method: ``"map"`` or ``"ik"``.
-        foot_errors_m: per output sample, left and right ankle distance from the scaled
-            human ankle path [m], shape (T', 2).
-        scale: robot leg length over human leg length.
-        calibration: the human skeleton's calibration.
-        source: the human motion's name.
-        solver: the IK solver (``"batch"``, ``"mink"``), or ``None`` for the map method.
-        corrections: what the corrections did (JSON-ready): ``periodic``, ``ground``,
-            ``foot_separation_m``, ``arm_clearance``, ``smoothing``,
-            ``torque_time_scale`` (the slow-down for the torque limits on top of
-            ``time_scale``; 1.0 without torque scaling) and ``torque_scaling``.
-    """
-
-    trajectory: Trajectory
-    report: LimitReport
-    method: str
-    foot_errors_m: FloatArray
-    scale: float
-    calibration: Calibration
-    source: str
-    solver: str | None = None
-    corrections: dict[str, Any] = field(default_factory=dict)
-
-    def foot_error_mm(self) -> dict[str, float]:
-        """Median and max foot-path error [mm]."""
-        e = self.foot_errors_m * 1000.0
-        return {"median": float(np.median(e)), "max": float(e.max())}
-
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready summary (the ``retarget --json`` report)."""
-        traj = self.trajectory
-        return {
-            "source": self.source,
-            "method": self.method,
-            "solver": self.solver,
-            "frames": traj.n_frames,
-            "fps": traj.fps,
-            "duration_s": traj.duration,
-            "joint_names": list(traj.joint_names),
-            "convention": self.calibration.convention,
-            "rest_pose": self.calibration.rest_mode,
-            "scale": self.scale,
-            "foot_error_mm": self.foot_error_mm(),
-            **self.report.to_json(),
-            **self.corrections,
-        }
 
 
 def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
@@ -185,7 +122,8 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
     if balance:
         from fpca_robot.balance.retarget import balanced_retarget
 
-        return balanced_retarget(motion, robot, solver=solver, calib=calib,
+        source = retarget(motion, robot, "ik", solver=solver, calib=calib, periodic=periodic)
+        return balanced_retarget(motion, robot, source, solver=solver,
                                  periodic=periodic, smooth=smooth, torque_scale=torque_scale,
                                  torque_max_slowdown=torque_max_slowdown)
     q, calib = map_angles(motion, robot, calib)
@@ -214,7 +152,7 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
     traj, report = apply_limits(raw, joint_limits(robot),
                                 time_scale=time_scale or torque_scale, periodic=periodic)
     if smooth:
-        traj = _smoothed(traj, robot, legs, periodic, corrections)
+        traj = smoothed_trajectory(traj, robot, legs, periodic, corrections)
     lift = _resampled(lift, report.time_scale, traj.n_frames, periodic)
     retimed = _retimed_targets(targets, report.time_scale, traj.n_frames, periodic)
     corrections["torque_time_scale"] = 1.0
@@ -235,23 +173,6 @@ def retarget(motion: Motion, robot: RobotConfig, method: str = "map", *,
     return RetargetResult(traj, report, method, foot_errors(traj.q, legs, retimed),
                           targets.scale, calib, motion.name,
                           solver if method == "ik" else None, corrections)
-
-
-def _smoothed(traj: Trajectory, robot: RobotConfig, legs: RobotLegs, periodic: bool,
-              corrections: dict[str, Any]) -> Trajectory:
-    """The trajectory with accelerations limited; what was done goes in ``corrections``."""
-    lower, upper = robot.position_limits()
-    bound = acceleration_bounds(robot, legs.model)
-    q, info = limit_acceleration(traj.q, traj.fps, bound, lower, upper, periodic)
-    names = robot.joint_names
-    corrections["smoothing"] = {
-        "within_bound": info.within,
-        "bound_rad_s2": dict(zip(names, info.bound, strict=True)),
-        "sigma_s": {n: s for n, s in zip(names, info.sigma_s, strict=True) if s > 0},
-        "peak_before_rad_s2": max(info.before, default=0.0),
-        "peak_after_rad_s2": max(info.after, default=0.0)}
-    return Trajectory.from_samples(q, traj.joint_names, traj.fps, traj.root_pos,
-                                   traj.root_quat)
 
 
 def _grounded(traj: Trajectory, legs: RobotLegs, lift: FloatArray) -> Trajectory:

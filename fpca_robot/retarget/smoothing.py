@@ -19,6 +19,7 @@ keeps the cycle's mean.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -27,9 +28,13 @@ from scipy.ndimage import gaussian_filter1d
 
 from fpca_robot.errors import RetargetError
 from fpca_robot.robot.config import RobotConfig
+from fpca_robot.robot.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from fpca_robot.retarget.ik import RobotLegs
 
 __all__ = ["SIGMA_LADDER_S", "Smoothing", "acceleration_bounds", "close_cycle",
-           "limit_acceleration", "second_difference"]
+           "limit_acceleration", "second_difference", "smoothed_trajectory"]
 
 FloatArray = NDArray[np.float64]
 
@@ -169,3 +174,20 @@ def close_cycle(values: FloatArray) -> FloatArray:
     c = (v[0] - v[-1] - step) * (n - 1) / n
     ramp = (np.arange(n, dtype=np.float64) / (n - 1) - 0.5).reshape((-1,) + (1,) * (v.ndim - 1))
     return np.asarray(v + ramp * c)
+
+
+def smoothed_trajectory(traj: Trajectory, robot: RobotConfig, legs: RobotLegs,
+                        periodic: bool, corrections: dict[str, Any]) -> Trajectory:
+    """The trajectory with accelerations limited; what was done goes in ``corrections``."""
+    lower, upper = robot.position_limits()
+    bound = acceleration_bounds(robot, legs.model)
+    q, info = limit_acceleration(traj.q, traj.fps, bound, lower, upper, periodic)
+    names = robot.joint_names
+    corrections["smoothing"] = {
+        "within_bound": info.within,
+        "bound_rad_s2": dict(zip(names, info.bound, strict=True)),
+        "sigma_s": {n: s for n, s in zip(names, info.sigma_s, strict=True) if s > 0},
+        "peak_before_rad_s2": max(info.before, default=0.0),
+        "peak_after_rad_s2": max(info.after, default=0.0)}
+    return Trajectory.from_samples(q, traj.joint_names, traj.fps, traj.root_pos,
+                                   traj.root_quat)

@@ -16,6 +16,7 @@ from fpca_robot.balance.retarget import balanced_retarget
 from fpca_robot.balance.stabilizer import tilt_from_quat
 from fpca_robot.demo.family import generate_clip
 from fpca_robot.errors import ConfigError, RetargetError
+from fpca_robot.retarget import retarget
 from fpca_robot.robot import load_robot
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.scene import prepare
@@ -39,7 +40,8 @@ def walk(robot: RobotConfig) -> object:
     """A built-in walk cycle, balanced over three cycles (no torque scaling: fast)."""
     cfg = dataclasses.replace(balance_config(robot), cycles=3)
     motion = generate_clip("walk", seed=0, clip_index=0, n_cycles=1, fps=30.0)
-    return balanced_retarget(motion, robot, periodic=True, config=cfg)
+    return balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
+                             periodic=True, config=cfg)
 
 
 # --------------------------------------------------------------------------- config
@@ -155,7 +157,7 @@ def test_stance_feet_flat_and_still_swing_feet_lifted(walk: object,
 def test_balancing_a_jog_says_it_cannot(robot: RobotConfig) -> None:
     jog = generate_clip("jog", seed=0, clip_index=0, n_cycles=1, fps=30.0)
     with pytest.raises(RetargetError, match="double support|flight"):
-        balanced_retarget(jog, robot, periodic=True)
+        balanced_retarget(jog, robot, retarget(jog, robot, "ik", periodic=True), periodic=True)
 
 
 # --------------------------------------------------------------------------- stabilizer
