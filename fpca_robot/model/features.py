@@ -2,7 +2,7 @@
 
 Per frame, the pose is a vector of rotation vectors, one per varying joint:
 
-- the **pelvis** (the ``pelvis`` role of :mod:`fpca_robot.motion.skeletons`, or the root) in the
+- the **pelvis** (the ``pelvis`` role of :mod:`fpca_robot.motion.roles`, or the root) in the
   world frame after removing the clip's heading: a rotation about the up axis so that the
   clip's travel (first to last pelvis position) points forward (+Z with Y up, +X with Z up);
 - every other joint below it, in its local frame.
@@ -50,12 +50,12 @@ def _up_forward(skeleton: Skeleton) -> tuple[int, int, int]:
     return up_forward_axes(skeleton.up_axis)
 
 
-def _pelvis_index(skeleton: Skeleton) -> int:
+def _pelvis_index(skeleton: Skeleton, motion: Motion | None = None) -> int:
     from fpca_robot.errors import RetargetError
-    from fpca_robot.motion.skeletons import role_index
+    from fpca_robot.motion.roles import detect_roles
 
     try:
-        return role_index(skeleton, "pelvis")
+        return detect_roles(skeleton, motion=motion).index("pelvis")
     except RetargetError:
         return 0
 
@@ -206,7 +206,7 @@ class FeatureSpec:
                                f"{list(m.skeleton.names[:3])}) differs from "
                                f"{motions[0].name}'s ({skel.n_joints} joints, first "
                                f"{list(skel.names[:3])})")
-        pelvis = _pelvis_index(skel)
+        pelvis = _pelvis_index(skel, motions[0])
         chain = _ancestors(skel, pelvis)[:-1]
         cand = [pelvis] + [j for j in range(skel.n_joints)
                            if j != pelvis and _descends_from(skel, j, pelvis)]

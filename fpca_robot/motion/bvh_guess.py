@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from fpca_robot.errors import RetargetError
 from fpca_robot.motion.kinematics import end_site_positions, global_transforms, rest_pose_positions
 from fpca_robot.motion.motion import Motion, Skeleton
-from fpca_robot.motion.skeletons import CONVENTIONS, detect_convention
+from fpca_robot.motion.roles import detect_roles
 
 __all__ = ["UNIT_CANDIDATES", "guess_unit_and_up", "head_and_feet"]
 
@@ -39,15 +39,15 @@ _UPRIGHT = 0.7
 def head_and_feet(skeleton: Skeleton) -> tuple[list[int], list[int]]:
     """Joint indices standing for the head and for the feet.
 
-    Uses the naming convention when the skeleton has one; otherwise joint names that
-    contain ``head`` and ``foot``/``ankle``/``toe``; otherwise the leaf farthest from the
-    root in the rest pose (head) and the two lowest-numbered other leaves.
+    Uses the roles the joint names give (:func:`fpca_robot.motion.roles.detect_roles`);
+    otherwise joint names that contain ``head`` and ``foot``/``ankle``/``toe``; otherwise
+    the leaf farthest from the root in the rest pose (head) and the two lowest-numbered
+    other leaves.
     """
     try:
-        roles = CONVENTIONS[detect_convention(skeleton)]
-        index = skeleton.names.index
-        return ([index(roles["head"])],
-                [index(roles[r]) for r in ("l_ankle", "r_ankle", "l_toe", "r_toe")])
+        roles = detect_roles(skeleton, use_shape=False)
+        return ([roles.index("head")],
+                [roles.index(r) for r in ("l_ankle", "r_ankle", "l_toe", "r_toe")])
     except RetargetError:
         pass
     lower = [n.lower() for n in skeleton.names]

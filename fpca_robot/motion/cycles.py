@@ -1,6 +1,6 @@
 """Gait cycle extraction: one foot's touch-down to its next touch-down.
 
-The feet are found through the skeleton's naming convention (:mod:`fpca_robot.motion.skeletons`),
+The feet are found through the skeleton's roles (:func:`fpca_robot.motion.roles.detect_roles`),
 their ankle (heel) and toe paths are expressed in metres with Y up, and the stance phases
 come from :func:`fpca_robot.motion.contacts.detect_foot_contacts`. A cycle is kept when it is
 *complete*: it starts and ends on a touch-down of the chosen foot inside the clip, the
@@ -20,7 +20,7 @@ from fpca_robot.errors import FitError
 from fpca_robot.motion.contacts import ContactParams, FootContacts, detect_foot_contacts
 from fpca_robot.motion.kinematics import joint_positions, to_y_up_metres
 from fpca_robot.motion.motion import Motion
-from fpca_robot.motion.skeletons import detect_convention, role_index
+from fpca_robot.motion.roles import detect_roles
 
 __all__ = ["cycles_summary", "extract_cycles", "find_gait_cycles", "foot_contacts"]
 
@@ -51,9 +51,9 @@ def foot_contacts(motion: Motion, params: ContactParams | None = None,
         RetargetError: the skeleton follows no known naming convention.
     """
     sk = motion.skeleton
-    conv = detect_convention(sk, motion.name)
+    found = detect_roles(sk, motion.name, motion)
     roles = [f"{s}_{part}" for s in _SIDES.values() for part in ("ankle", "toe")]
-    idx = [role_index(sk, r, conv) for r in roles]
+    idx = [found.index(r) for r in roles]
     pos = joint_positions(motion, idx) if positions is None else positions[:, idx]
     pts = dict(zip(roles, to_y_up_metres(pos, sk).transpose(1, 0, 2), strict=True))
     return {foot: detect_foot_contacts(pts[f"{s}_ankle"], pts[f"{s}_toe"], motion.fps, up=1,
@@ -155,7 +155,7 @@ def cycles_summary(motion: Motion, *, params: ContactParams | None = None,
         "name": motion.name,
         "fps": motion.fps,
         "frames": motion.n_frames,
-        "convention": detect_convention(motion.skeleton, motion.name),
+        "convention": detect_roles(motion.skeleton, motion.name, motion).convention,
         "feet": feet,
         "flight_fraction": float(np.mean(flight)) if motion.n_frames else 0.0,
     }

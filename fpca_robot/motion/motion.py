@@ -17,6 +17,7 @@ plus, per frame, every joint's local rotation and local translation. Conventions
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,9 @@ class Skeleton:
         end_sites: ``{joint index: End Site offset [file units], shape (3,)}``.
         up_axis: ``"Y"`` or ``"Z"``.
         unit_m: metres per file length unit (0.01 for centimetres).
+        roles: ``{role: joint name}`` given by a skeleton map file
+            (:mod:`fpca_robot.motion.roles_map`); roles not given here are detected from
+            the names or the shape (:mod:`fpca_robot.motion.roles`).
     """
 
     names: tuple[str, ...]
@@ -59,6 +63,7 @@ class Skeleton:
     end_sites: dict[int, FloatArray] = field(default_factory=dict)
     up_axis: str = "Y"
     unit_m: float = 1.0
+    roles: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = len(self.names)

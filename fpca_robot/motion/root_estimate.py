@@ -43,6 +43,7 @@ from fpca_robot.motion.relative_contacts import (
     pelvis_relative_contacts,
     refine_contacts,
 )
+from fpca_robot.motion.roles import detect_roles
 from fpca_robot.motion.root import (
     RootEstimate,
     RootInputError,
@@ -51,7 +52,6 @@ from fpca_robot.motion.root import (
     lowest_point_root,
     sole_offsets,
 )
-from fpca_robot.motion.skeletons import CONVENTIONS, detect_convention
 
 __all__ = [
     "CONTACT_SOURCES",
@@ -180,10 +180,10 @@ def human_foot_points(motion: Motion) -> tuple[FloatArray, FloatArray]:
         RetargetError: the skeleton matches no naming convention.
     """
     sk = motion.skeleton
-    roles = CONVENTIONS[detect_convention(sk, motion.name)]
-    names = [roles[r] for r in ("pelvis", "l_ankle", "l_toe", "r_ankle", "r_toe")]
+    roles = detect_roles(sk, motion.name, motion)
+    idx = [roles.index(r) for r in ("pelvis", "l_ankle", "l_toe", "r_ankle", "r_toe")]
     _, pos = global_transforms(motion)
-    pts = to_y_up_metres(pos[:, [sk.index(n) for n in names]], sk)
+    pts = to_y_up_metres(pos[:, idx], sk)
     return pts[:, 1:].reshape(-1, 2, 2, 3), pts[:, 0]
 
 
@@ -200,9 +200,9 @@ def human_foot_rotations(motion: Motion) -> FloatArray:
         RetargetError: the skeleton matches no naming convention.
     """
     sk = motion.skeleton
-    roles = CONVENTIONS[detect_convention(sk, motion.name)]
+    roles = detect_roles(sk, motion.name, motion)
     rot, _ = global_transforms(motion)
-    feet = rot[:, [sk.index(roles["l_ankle"]), sk.index(roles["r_ankle"])]]
+    feet = rot[:, [roles.index("l_ankle"), roles.index("r_ankle")]]
     # Each column (a local axis in world coordinates) goes through the change of frame.
     cols = to_y_up_metres(np.swapaxes(feet, -1, -2), sk) / sk.unit_m
     return np.asarray(np.swapaxes(cols, -1, -2), dtype=np.float64)
@@ -300,7 +300,7 @@ def estimate_motion_root(motion: Motion, *, params: RootParams | None = None,
     world, pelvis = human_foot_points(motion)
     rel = world - pelvis[:, None, None, :]
     if roll_radius == "convention":
-        conv = detect_convention(motion.skeleton, motion.name)
+        conv = detect_roles(motion.skeleton, motion.name, motion).convention
         roll_radius = ROLL_RADII.get(conv, HUMAN_ROLL_RADIUS_M)
     if roll_radius is None:
         return estimate_from_points(rel, pelvis[0], motion.fps, 1, pelvis, params, contact_params,

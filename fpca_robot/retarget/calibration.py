@@ -32,7 +32,8 @@ from scipy.spatial.transform import Rotation
 from fpca_robot.errors import RetargetError
 from fpca_robot.motion.kinematics import global_transforms, up_index
 from fpca_robot.motion.motion import Motion, Skeleton
-from fpca_robot.motion.skeletons import detect_convention, role_indices
+from fpca_robot.motion.roles import detect_roles
+from fpca_robot.motion.skeletons import role_indices
 
 __all__ = ["BODY_TO_ROBOT", "Calibration", "calibrate", "segment_rotations", "upright_problem"]
 
@@ -60,7 +61,9 @@ class Calibration:
     """A skeleton's neutral-pose calibration.
 
     Attributes:
-        convention: the skeleton's naming convention (see :mod:`fpca_robot.motion.skeletons`).
+        convention: the skeleton's naming convention (a table of
+            :mod:`fpca_robot.motion.skeletons`), or how its roles were found
+            (``"pattern"``, ``"shape"``, ``"map"``: :mod:`fpca_robot.motion.roles`).
         roles: ``{role: joint index}``.
         rest_mode: ``"offsets"`` (the zero-rotation pose is upright) or ``"mean-pose"``
             (axis-aligned snap of the clip's mean local rotations).
@@ -247,15 +250,20 @@ def calibrate(motion: Motion, convention: str | None = None) -> Calibration:
     Args:
         motion: the human motion (its frames are used only for rigs whose zero-rotation
             pose is not upright).
-        convention: the naming convention; detected from the joint names when ``None``.
+        convention: a naming convention of :data:`fpca_robot.motion.skeletons.CONVENTIONS`;
+            when ``None`` the roles are detected (map file, names, shape:
+            :func:`fpca_robot.motion.roles.detect_roles`).
 
     Raises:
-        RetargetError: the skeleton matches no naming convention, or no upright rest pose
-            can be found.
+        RetargetError: the skeleton's roles cannot be found, or no upright rest pose can
+            be found.
     """
     skel = motion.skeleton
-    conv = detect_convention(skel, motion.name) if convention is None else convention
-    roles = role_indices(skel, conv)
+    if convention is None:
+        found = detect_roles(skel, motion.name, motion)
+        conv, roles = found.convention, dict(found.joints)
+    else:
+        conv, roles = convention, role_indices(skel, convention)
     local = np.broadcast_to(np.eye(3), (skel.n_joints, 3, 3)).copy()
     glob_r, glob_p = _rest_fk(skel, local)
     mode = "offsets"

@@ -33,6 +33,7 @@ from fpca_robot.errors import RetargetError
 from fpca_robot.retarget.calibration import Calibration
 from fpca_robot.retarget.ik import FootTargets, RobotLegs
 from fpca_robot.retarget.legs import body_depth
+from fpca_robot.retarget.role_map import skeleton_joint_map
 from fpca_robot.robot.config import RobotConfig
 
 __all__ = ["ArmClearance", "clear_arms", "foot_outline", "required_separation",
@@ -158,7 +159,7 @@ class ArmClearance:
 
 
 def _arm_joints(robot: RobotConfig, calib: Calibration, side: str) -> tuple[str, ...]:
-    table = robot.joint_map(calib.convention)
+    table = skeleton_joint_map(robot, calib)
     sources = {calib.role_name(f"{side}_shoulder"), calib.role_name(f"{side}_elbow")}
     return tuple(j for j in robot.joint_names if j in table and table[j].source in sources)
 

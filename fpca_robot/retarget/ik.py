@@ -33,6 +33,7 @@ from fpca_robot.motion.kinematics import global_transforms, up_index
 from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import BODY_TO_ROBOT, Calibration, segment_rotations
 from fpca_robot.retarget.legs import LegChain, leg_chain, legs_fk, solve_legs
+from fpca_robot.retarget.role_map import skeleton_joint_map
 from fpca_robot.robot.config import RobotConfig
 
 __all__ = ["BODY_TO_ROBOT", "SOLVERS", "FootTargets", "RobotLegs", "flat_foot_correction",
@@ -112,7 +113,7 @@ def robot_legs(robot: RobotConfig, calib: Calibration) -> RobotLegs:
             chain is not a serial chain of hinges.
     """
     model = load_fixed_base(robot)
-    table = robot.joint_map(calib.convention)
+    table = skeleton_joint_map(robot, calib)
     names = {role: calib.role_name(role) for role in calib.roles}
     lower, upper = robot.position_limits()
     legs = {}

@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 from fpca_robot.errors import RetargetError
 from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import Calibration, calibrate, segment_rotations
+from fpca_robot.retarget.role_map import skeleton_joint_map
 from fpca_robot.robot.config import MapEntry, RobotConfig
 
 __all__ = ["JointGroup", "map_angles", "plan_groups"]
@@ -81,17 +82,21 @@ def _euler_order(axes: tuple[int, ...], neutral: FloatArray) -> str:
     return "".join(letters) + letters[0]
 
 
-def plan_groups(robot: RobotConfig, motion: Motion, convention: str) -> list[JointGroup]:
-    """Resolve the robot's map for ``convention`` against the motion's skeleton.
+def plan_groups(robot: RobotConfig, motion: Motion, calib: Calibration) -> list[JointGroup]:
+    """Resolve the robot's map for the calibrated skeleton against the motion's skeleton.
+
+    The map is the robot's table for the skeleton's convention, or one read through the
+    roles (:func:`fpca_robot.retarget.role_map.skeleton_joint_map`).
 
     Raises:
         RetargetError: a map entry names a human joint the skeleton lacks (all such
             joints are listed, with how to fix the map), or joints sharing a source
             disagree on ``relative_to`` or repeat an axis.
-        ConfigError: the robot has no map for ``convention``.
+        ConfigError: the robot has no map for the skeleton.
     """
     skel = motion.skeleton
-    table: Mapping[str, MapEntry] = robot.joint_map(convention)
+    convention = calib.convention
+    table: Mapping[str, MapEntry] = skeleton_joint_map(robot, calib)
     missing = sorted({name for e in table.values() for name in (e.source, e.relative_to)
                       if name is not None and name not in skel.names})
     if missing:
@@ -237,7 +242,7 @@ def map_angles(motion: Motion, robot: RobotConfig,
             lacks (the message lists them and says how to add a map).
     """
     calib = calibrate(motion) if calib is None else calib
-    groups = plan_groups(robot, motion, calib.convention)
+    groups = plan_groups(robot, motion, calib)
     q = np.repeat(robot.standing_q()[None], motion.n_frames, axis=0)
     lower, upper = robot.position_limits()
     for group in groups:

@@ -105,7 +105,7 @@ def test_bad_foot_and_unknown_skeleton() -> None:
                                    "Xrotation", "Yrotation"),
                                   ("Zrotation", "Xrotation", "Yrotation")))
     m = Motion(sk, np.tile(np.eye(3), (5, 2, 1, 1)), np.zeros((5, 2, 3)), 30.0, "odd.bvh")
-    with pytest.raises(RetargetError, match="odd.bvh: unknown skeleton naming"):
+    with pytest.raises(RetargetError, match="odd.bvh: cannot tell the skeleton.s roles"):
         find_gait_cycles(m)
     with pytest.raises(FitError, match="'middle'"):
         find_gait_cycles(m, "middle")

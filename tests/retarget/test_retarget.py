@@ -329,11 +329,34 @@ def _renamed_motion() -> Motion:
     return Motion(odd, rot, np.repeat(skel.offsets[None], 4, axis=0), 30.0, "odd.bvh")
 
 
+def _legless_motion() -> Motion:
+    """The built-in upper body alone (no legs), with meaningless joint names."""
+    skel = builtin_skeleton()
+    keep = [j for j, n in enumerate(skel.names) if "Leg" not in n and "Foot" not in n
+            and "Toe" not in n]
+    n = len(keep)
+    odd = Skeleton(tuple(f"Bone{i:02d}" for i in range(n)), skel.parents[keep],
+                   skel.offsets[keep], tuple(skel.rotation_orders[j] for j in keep),
+                   tuple(skel.position_channels[j] for j in keep),
+                   tuple(skel.channel_layout[j] for j in keep), {}, skel.up_axis, skel.unit_m)
+    rot = np.broadcast_to(np.eye(3), (4, n, 3, 3)).copy()
+    return Motion(odd, rot, np.repeat(skel.offsets[keep][None], 4, axis=0), 30.0, "odd.bvh")
+
+
+def test_meaningless_names_retarget_by_shape(robot: RobotConfig) -> None:
+    odd = _renamed_motion()
+    plain = Motion(builtin_skeleton(), odd.rotations, odd.translations, odd.fps, "plain")
+    assert retarget(odd, robot, "map").summary()["convention"] == "shape"
+    np.testing.assert_allclose(retarget(odd, robot, "map").trajectory.q,
+                               retarget(plain, robot, "map").trajectory.q, atol=1e-12)
+
+
 def test_unknown_skeleton_lists_joints_and_how_to_add_a_map(robot: RobotConfig) -> None:
     with pytest.raises(RetargetError) as err:
-        retarget(_renamed_motion(), robot)
+        retarget(_legless_motion(), robot)
     msg = str(err.value)
-    assert "odd.bvh" in msg and "l_hip (LeftUpLeg)" in msg and "CONVENTIONS" in msg
+    assert "odd.bvh" in msg and "Bone00" in msg and "no legs" in msg
+    assert "--skeleton-map" in msg and "[roles] l_hip" in msg
 
 
 def test_map_naming_absent_joints_is_listed(robot: RobotConfig) -> None:
@@ -388,12 +411,12 @@ def test_cli_json_and_file(tmp_path: Path, bandai_dir: Path) -> None:
 
 def test_cli_unknown_skeleton_exit_2_no_file(tmp_path: Path) -> None:
     bvh = tmp_path / "odd.bvh"
-    write_bvh(_renamed_motion(), bvh)
+    write_bvh(_legless_motion(), bvh)
     out = tmp_path / "odd.npz"
     res = _cli(str(bvh), "-o", str(out))
     assert res.returncode == 2
     assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
-    assert "unknown skeleton naming" in res.stderr
+    assert "cannot tell the skeleton's roles" in res.stderr and "no legs" in res.stderr
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["odd.bvh"]
 
 
