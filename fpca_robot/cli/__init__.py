@@ -24,6 +24,7 @@ __all__ = ["build_parser", "main"]
 COMMAND_MODULES: tuple[str, ...] = (
     "demo",
     "demo_data",
+    "skeleton",
     "cycles",
     "fit",
     "plot",

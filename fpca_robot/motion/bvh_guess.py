@@ -10,6 +10,8 @@ inches.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,20 +38,33 @@ _HEAD_TO_FEET_M = 1.6
 _UPRIGHT = 0.7
 
 
-def head_and_feet(skeleton: Skeleton) -> tuple[list[int], list[int]]:
+def head_and_feet(skeleton: Skeleton, motion: Motion | None = None,
+                  up_axis: str | None = None) -> tuple[list[int], list[int]]:
     """Joint indices standing for the head and for the feet.
 
     Uses the roles the joint names give (:func:`fpca_robot.motion.roles.detect_roles`);
+    otherwise, given the motion, the roles its shape gives with Y or Z (or ``up_axis``)
+    up, whichever stands the head above the feet along that axis in the first frame;
     otherwise joint names that contain ``head`` and ``foot``/``ankle``/``toe``; otherwise
     the leaf farthest from the root in the rest pose (head) and the two lowest-numbered
     other leaves.
     """
+    feet_roles = ("l_ankle", "r_ankle", "l_toe", "r_toe")
     try:
         roles = detect_roles(skeleton, use_shape=False)
-        return ([roles.index("head")],
-                [roles.index(r) for r in ("l_ankle", "r_ankle", "l_toe", "r_toe")])
+        return [roles.index("head")], [roles.index(r) for r in feet_roles]
     except RetargetError:
         pass
+    if motion is not None and motion.n_frames:
+        pos0 = global_transforms(motion.slice(0, 1))[1][0]
+        for axis in (up_axis,) if up_axis else ("Y", "Z"):
+            try:
+                found = detect_roles(replace(skeleton, up_axis=axis), motion=motion)
+            except RetargetError:
+                continue
+            head, feet = [found.index("head")], [found.index(r) for r in feet_roles]
+            if _upright_axis(_head_minus_feet(pos0, {}, head, feet)) == axis:
+                return head, feet
     lower = [n.lower() for n in skeleton.names]
     head = [j for j, n in enumerate(lower) if "head" in n]
     feet = [j for j, n in enumerate(lower) if any(w in n for w in ("foot", "ankle", "toe"))]
@@ -93,7 +108,7 @@ def guess_unit_and_up(motion: Motion, up_axis: str | None = None) -> tuple[float
         upright along Y or Z.
     """
     sk = motion.skeleton
-    head, feet = head_and_feet(sk)
+    head, feet = head_and_feet(sk, motion, up_axis)
     pos, ends = rest_pose_positions(sk)
     poses = [_head_minus_feet(pos, ends, head, feet)]
     if motion.n_frames:
