@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ScreenedClips", "add_clip_options", "read_clip", "screen_clips", "skipped_lines"]
+__all__ = ["ScreenedClips", "add_clip_options", "read_clip", "screen_clips", "skipped_lines",
+           "usable_fit_clips"]
 
 
 def add_clip_options(parser: argparse.ArgumentParser, *, many: bool = True) -> None:
@@ -83,6 +84,7 @@ def screen_clips(paths: Sequence[Path], *, skeleton_map: str | None = None,
 
     out = ScreenedClips()
     first: Any = None
+    last: Exception | None = None
     with tqdm(list(paths), desc=progress, unit="clip", file=sys.stderr,
               disable=len(paths) < 2) as bar:
         for path in bar:
@@ -96,10 +98,10 @@ def screen_clips(paths: Sequence[Path], *, skeleton_map: str | None = None,
                                 "joints)")
                 detect_roles(motion.skeleton, str(path), motion)
                 extra = check(motion) if check is not None else None
-            except FileNotFoundError:
-                reason = "no such file"
+            except FileNotFoundError as exc:
+                reason, last = "no such file", exc
             except (FpcaRobotError, _SkipError) as exc:
-                reason = str(exc)
+                reason, last = str(exc), exc
             else:
                 out.usable.append((Path(path), motion, extra))
                 first = first if first is not None else motion
@@ -110,6 +112,8 @@ def screen_clips(paths: Sequence[Path], *, skeleton_map: str | None = None,
                             "cannot be used)")
             out.skipped.append({"clip": str(path), "reason": reason})
     if not out.usable:
+        if len(out.skipped) == 1 and last is not None and not isinstance(last, _SkipError):
+            raise last  # one clip: its own error, as reading it alone would give
         shown = "; ".join(f"{Path(s['clip']).name}: {s['reason']}" for s in out.skipped[:5])
         more = f"; and {len(out.skipped) - 5} more" if len(out.skipped) > 5 else ""
         raise error(f"no usable clip among {len(out.skipped)}: {shown}{more}")
@@ -126,3 +130,46 @@ def skipped_lines(skipped: list[dict[str, str]]) -> list[str]:
         return []
     return [f"skipped {len(skipped)} clip(s):"] + [
         f"  {Path(s['clip']).name}: {s['reason']}" for s in skipped]
+
+
+def usable_fit_clips(paths: Sequence[Path], args: argparse.Namespace,
+                     ) -> tuple[list[Any], list[dict[str, str]]]:
+    """The clips ``fit`` can use, and the skipped ones with the reason.
+
+    A clip is usable when it reads, its roles are found, it has the first usable clip's
+    skeleton and enough frames for the basis, and (with ``args.cycles``) at least one
+    complete gait cycle, every cycle as long as the basis. ``args`` gives ``n_basis``,
+    ``cycles``, ``skeleton_map`` and ``strict``.
+
+    Raises:
+        FitError: with ``--strict`` at the first clip it cannot use; or when fewer than two
+            usable clips remain (the model needs two examples).
+    """
+    from fpca_robot.errors import FitError
+    from fpca_robot.model.motion_model import check_motions
+    from fpca_robot.motion.cycles import extract_cycles
+
+    n_basis = args.n_basis
+
+    def check(motion: Any) -> None:
+        check_motions([motion], n_basis)
+        if not args.cycles:
+            return
+        cycles = extract_cycles(motion)
+        if not cycles:
+            raise FitError("no complete gait cycle found (a cycle needs two touch-downs of "
+                           "the left foot with one of the right between them)")
+        short = min(cycles, key=lambda c: c.n_frames)
+        if short.n_frames < n_basis:
+            raise FitError(f"a gait cycle of {short.n_frames} frames, fewer than the "
+                           f"{n_basis} basis functions")
+
+    screened = screen_clips(paths, skeleton_map=args.skeleton_map, check=check,
+                            same_skeleton=True, strict=args.strict, error=FitError,
+                            progress="loading clips")
+    motions = [motion for _, motion, _ in screened.usable]
+    if len(motions) == 1 and len(paths) > 1:
+        shown = "; ".join(f"{Path(s['clip']).name}: {s['reason']}" for s in screened.skipped[:5])
+        raise FitError(f"only 1 usable clip of {len(paths)}, the model needs at least 2; "
+                       f"skipped {shown}")
+    return motions, screened.skipped

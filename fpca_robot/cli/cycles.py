@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
+from fpca_robot.cli.clips import add_clip_options, screen_clips, skipped_lines
 from fpca_robot.cli.common import expand_folders
 
 __all__ = ["register", "run_cycles"]
@@ -24,9 +24,14 @@ complete when the other foot touches down in between and its length is within
 (slow and near the local ground). Written cycles are named <clip>_cycle<NN>.bvh and suit
 'fpca-robot fit' directly (or use 'fpca-robot fit --cycles' on the long clips).
 
+A clip that cannot be used (unreadable, skeleton roles not found, no complete cycle of
+the chosen foot) is reported with the reason and skipped; the exit status is 2 only when
+no clip is usable, or at the first such clip with --strict.
+
 JSON: a list, one object per clip, with keys name, fps, frames, convention,
 flight_fraction and feet.{left,right}.{footfalls, stance_fraction, cycles,
 cycle_durations_s, median_cycle_s}; with -o, also written (the files of the chosen foot).
+A skipped clip's object has only name and skipped (the reason).
 """
 
 
@@ -47,6 +52,7 @@ def register(subparsers: Any) -> None:
                         "more than this fraction (default 0.5; 0 or less keeps all)")
     parser.add_argument("-o", "--output", metavar="DIR",
                         help="folder to write each cycle into as a BVH file")
+    add_clip_options(parser)
     parser.add_argument("--json", action="store_true", help="print a JSON report")
     parser.set_defaults(func=run_cycles)
 
@@ -60,21 +66,23 @@ def _paths(items: list[str]) -> list[Path]:
 
 def run_cycles(args: argparse.Namespace) -> int:
     """Read the clips, find their cycles, print them, optionally write them."""
-    from tqdm import tqdm
-
-    from fpca_robot.motion.bvh import read_bvh, write_bvh
+    from fpca_robot.errors import FitError
+    from fpca_robot.motion.bvh import write_bvh
     from fpca_robot.motion.cycles import cycles_summary
 
     deviation = args.max_deviation if args.max_deviation > 0 else None
     paths = _paths(args.clips)
-    reports: list[dict[str, Any]] = []
-    motions = []
-    with tqdm(paths, desc="finding cycles", unit="clip", file=sys.stderr,
-              disable=len(paths) < 2) as bar:
-        for path in bar:
-            motion = read_bvh(path)
-            reports.append(cycles_summary(motion, max_deviation=deviation))
-            motions.append((path, motion))
+
+    def summary(motion: Any) -> dict[str, Any]:
+        report = cycles_summary(motion, max_deviation=deviation)
+        if not report["feet"][args.foot]["cycles"]:
+            raise FitError(f"no complete gait cycle of the {args.foot} foot")
+        return report
+
+    screened = screen_clips(paths, skeleton_map=args.skeleton_map, check=summary,
+                            strict=args.strict, error=FitError, progress="finding cycles")
+    reports: list[dict[str, Any]] = [extra for _, _, extra in screened.usable]
+    motions = [(path, motion) for path, motion, _ in screened.usable]
     if args.output:
         out_dir = Path(args.output)
         for (path, motion), report in zip(motions, reports, strict=True):
@@ -85,7 +93,11 @@ def run_cycles(args: argparse.Namespace) -> int:
                 written.append(str(target))
             report["written"] = written
     if args.json:
-        print(json.dumps(reports, indent=2))
+        order = {str(p): k for k, p in enumerate(paths)}
+        every = reports + [{"name": s["clip"], "skipped": s["reason"]}
+                           for s in screened.skipped]
+        every.sort(key=lambda r: order.get(str(r["name"]), len(order)))
+        print(json.dumps(every, indent=2))
         return 0
     print(f"{'clip':40s} {'frames':>6s} {'fps':>5s} {'cycles':>6s} {'median s':>8s} "
           f"{'stance %':>8s} {'flight %':>8s}")
@@ -96,6 +108,8 @@ def run_cycles(args: argparse.Namespace) -> int:
               f"{report['fps']:5.0f} {len(foot['cycles']):6d} "
               f"{'-' if median is None else f'{median:.3f}':>8s} "
               f"{100 * foot['stance_fraction']:8.1f} {100 * report['flight_fraction']:8.1f}")
+    for line in skipped_lines(screened.skipped):
+        print(line)
     if args.output:
         n = sum(len(r["written"]) for r in reports)
         print(f"wrote {n} cycle files to {args.output}")

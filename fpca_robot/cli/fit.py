@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fpca_robot.cli.clips import add_clip_options
 from fpca_robot.cli.common import BASIS_KINDS, expand_folders, parse_floats
 
 __all__ = ["SYNTH_WRITERS", "SynthResult", "add_synth_arguments", "register", "synthesize",
@@ -30,6 +31,7 @@ examples:
 
 A folder argument stands for the .bvh files in it. Periodic clips (Fourier basis) are
 cycles cut so that the frame after the last would be the first again (--cycles does this).
+Unusable clips (unreadable, other skeleton, no gait cycle...) are skipped and listed (--strict).
 """
 
 _INFO_EPILOG = """\
@@ -98,6 +100,7 @@ def register(subparsers: Any) -> None:
                      help="roughness penalty of the basis fits (default 0)")
     fit.add_argument("--cycles", action="store_true",
                      help="cut the gait cycles of every clip and fit on them")
+    add_clip_options(fit)
     fit.add_argument("--json", action="store_true", help="print the model summary as JSON")
     fit.set_defaults(func=run_fit)
 
@@ -150,16 +153,11 @@ def _clip_paths(items: list[str]) -> list[Path]:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    """Load the clips (with a progress bar), fit, save."""
-    from tqdm import tqdm
-
+    """Load the clips (with a progress bar, skipping those it cannot use), fit, save."""
+    from fpca_robot.cli.clips import skipped_lines, usable_fit_clips
     from fpca_robot.model.motion_model import MotionModel
-    from fpca_robot.motion.bvh import read_bvh
 
-    paths = _clip_paths(args.clips)
-    with tqdm(paths, desc="loading clips", unit="clip", file=sys.stderr,
-              disable=len(paths) < 2) as bar:
-        motions = [read_bvh(p) for p in bar]
+    motions, skipped = usable_fit_clips(_clip_paths(args.clips), args)
     model = MotionModel.fit(motions, basis=args.basis, n_basis=args.n_basis,
                             n_samples=args.samples,
                             pose_dims=None if args.pose_energy is not None else args.pose_dims,
@@ -167,7 +165,9 @@ def run_fit(args: argparse.Namespace) -> int:
                             dtw_window=args.dtw_window, smoothing=args.smoothing,
                             cycles=args.cycles)
     model.save(args.output)
-    info = model.info()
+    info = {**model.info(), "skipped": skipped}
+    for line in skipped_lines(skipped):
+        print(line, file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(info, indent=2))
     else:

@@ -48,13 +48,13 @@ def run(args: argparse.Namespace) -> int:
     """Retarget, write the trajectory, print the report."""
     from tqdm import tqdm
 
-    from fpca_robot.motion.bvh import read_bvh
+    from fpca_robot.cli.clips import read_clip
     from fpca_robot.retarget import retarget
     from fpca_robot.robot.config import load_robot
     from fpca_robot.robot.trajectory import save_trajectory
 
     with tqdm(total=3, desc="retarget", unit="step", disable=None, leave=False) as bar:
-        motion = read_bvh(args.motion)
+        motion = read_clip(args.motion, args.skeleton_map)
         robot = load_robot(args.robot)
         bar.update(1)
         result = retarget(motion, robot, args.method, time_scale=args.time_scale,
@@ -112,8 +112,9 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "retarget",
         help="retarget a human BVH clip onto the robot (joint map or foot IK)",
-        description="Turn a human motion (BVH: the built-in, Bandai-Namco and CMU naming "
-        "conventions) into a robot trajectory (.npz: t, q, joint_names, fps, root_pos, "
+        description="Turn a human motion (BVH of any skeleton whose roles its names, its "
+        "shape or a --skeleton-map file give; see 'fpca-robot skeleton') into a robot "
+        "trajectory (.npz: t, q, joint_names, fps, root_pos, "
         "root_quat), calibrated against the human's neutral pose, inside the robot's "
         "position and velocity limits, with a report of what was limited.",
         epilog=_EPILOG,
@@ -141,5 +142,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--periodic", action="store_true",
                         help="the clip is one gait cycle: close it where it wraps and "
                         "limit and smooth around the wrap")
+    from fpca_robot.cli.clips import add_clip_options
+
+    add_clip_options(parser, many=False)
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.set_defaults(func=run)

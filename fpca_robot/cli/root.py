@@ -48,6 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--contacts", default="pelvis-relative",
                    choices=("pelvis-relative", "input root", "baseline"),
                    help="where the foot contacts are detected (default: %(default)s)")
+    from fpca_robot.cli.clips import add_clip_options
+
+    add_clip_options(p, many=False)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
 
@@ -61,11 +64,12 @@ def _check_output(path: str | None, suffix: str) -> None:
 
 
 def _bvh(args: argparse.Namespace) -> dict[str, Any]:
-    from fpca_robot.motion.bvh import read_bvh, write_bvh
+    from fpca_robot.cli.clips import read_clip
+    from fpca_robot.motion.bvh import write_bvh
     from fpca_robot.motion.root_estimate import estimate_motion_root, motion_with_root
 
     _check_output(args.output, ".bvh")
-    motion = read_bvh(args.motion)
+    motion = read_clip(args.motion, args.skeleton_map)
     result = estimate_motion_root(motion, contacts=args.contacts)
     report: dict[str, Any] = {"input": args.motion, "kind": "bvh", **result.metrics()}
     if args.output is not None:
