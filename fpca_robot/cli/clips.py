@@ -14,10 +14,10 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
-__all__ = ["ScreenedClips", "add_clip_options", "read_clip", "screen_clips", "skipped_lines",
-           "usable_fit_clips"]
+__all__ = ["ScreenedClips", "add_clip_options", "print_skipped", "read_clip", "screen_clips",
+           "skipped_lines", "usable_fit_clips"]
 
 
 def add_clip_options(parser: argparse.ArgumentParser, *, many: bool = True) -> None:
@@ -106,7 +106,10 @@ def screen_clips(paths: Sequence[Path], *, skeleton_map: str | None = None,
                 out.usable.append((Path(path), motion, extra))
                 first = first if first is not None else motion
                 continue
-            reason = reason.removeprefix(f"{path}: ")
+            if reason.startswith(f"{path}: "):
+                reason = reason[len(str(path)) + 2:]
+            elif reason.startswith(f"{path}:"):  # a line number follows
+                reason = "line " + reason[len(str(path)) + 1:]
             if strict:
                 raise error(f"{path}: {reason} (--strict: stopping at the first clip that "
                             "cannot be used)")
@@ -130,6 +133,12 @@ def skipped_lines(skipped: list[dict[str, str]]) -> list[str]:
         return []
     return [f"skipped {len(skipped)} clip(s):"] + [
         f"  {Path(s['clip']).name}: {s['reason']}" for s in skipped]
+
+
+def print_skipped(skipped: list[dict[str, str]], stream: TextIO) -> None:
+    """Print :func:`skipped_lines` to ``stream``."""
+    for line in skipped_lines(skipped):
+        print(line, file=stream)
 
 
 def usable_fit_clips(paths: Sequence[Path], args: argparse.Namespace,

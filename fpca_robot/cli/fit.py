@@ -31,7 +31,7 @@ examples:
 
 A folder argument stands for the .bvh files in it. Periodic clips (Fourier basis) are
 cycles cut so that the frame after the last would be the first again (--cycles does this).
-Unusable clips (unreadable, other skeleton, no gait cycle...) are skipped and listed (--strict).
+Unusable clips (unreadable, other skeleton, no gait cycle...) are skipped, listed (--strict).
 """
 
 _INFO_EPILOG = """\
@@ -154,7 +154,7 @@ def _clip_paths(items: list[str]) -> list[Path]:
 
 def run_fit(args: argparse.Namespace) -> int:
     """Load the clips (with a progress bar, skipping those it cannot use), fit, save."""
-    from fpca_robot.cli.clips import skipped_lines, usable_fit_clips
+    from fpca_robot.cli.clips import print_skipped, usable_fit_clips
     from fpca_robot.model.motion_model import MotionModel
 
     motions, skipped = usable_fit_clips(_clip_paths(args.clips), args)
@@ -165,13 +165,13 @@ def run_fit(args: argparse.Namespace) -> int:
                             dtw_window=args.dtw_window, smoothing=args.smoothing,
                             cycles=args.cycles)
     model.save(args.output)
-    info = {**model.info(), "skipped": skipped}
-    for line in skipped_lines(skipped):
-        print(line, file=sys.stderr if args.json else sys.stdout)
+    info = {**model.info(), "files_used": len(motions), "skipped": skipped}
+    print_skipped(skipped, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(info, indent=2))
     else:
-        print(f"fit {info['n_clips']} clips ({info['n_frames_total']} frames): "
+        print(f"fit {info['n_clips']} clips of {len(motions)} files ({info['n_frames_total']} "
+              "frames): "
               f"{info['pose_dims']} pose dims ({100 * info['pose_energy']:.1f} % of pose "
               f"energy), {info['n_components']} eigen-motions ("
               f"{100 * info['cumulative_energy'][info['n_components'] - 1]:.1f} %); "
