@@ -6,8 +6,10 @@ side ``hip`` (thigh), ``knee``, ``ankle``, ``toe``, ``shoulder`` (upper arm), ``
 joint named for a role is the one whose *rotation* moves that segment, and whose
 *position* is that anatomical point (``l_hip`` is at the hip and rotates the thigh).
 
-To support a new family of files, add an entry to :data:`CONVENTIONS` naming a joint for
-every role in :data:`ROLES`.
+These exact tables are the known namings; any other skeleton's roles come from its names
+by pattern, its shape, or a skeleton map file (:func:`fpca_robot.motion.roles.detect_roles`,
+which every part of the project uses). :func:`detect_convention` and the ``role_*``
+functions here look at the exact tables only.
 """
 
 from __future__ import annotations
@@ -100,8 +102,8 @@ def detect_convention(skeleton: Skeleton, name: str = "skeleton") -> str:
     raise RetargetError(
         f"{name}: unknown skeleton naming (joints: {', '.join(skeleton.names[:8])}"
         f"{', ...' if skeleton.n_joints > 8 else ''}); tried " + "; ".join(report)
-        + ". To add a convention, add a {role: joint name} table for every role "
-        "to CONVENTIONS in fpca_robot/motion/skeletons.py")
+        + ". Other namings: fpca_robot.motion.roles.detect_roles (names, shape) or a "
+        "skeleton map file (--skeleton-map map.toml)")
 
 
 def role_name(skeleton: Skeleton, role: str, convention: str | None = None) -> str:

@@ -64,7 +64,7 @@ def test_unknown_skeleton_lists_missing_roles_and_conventions() -> None:
     for conv in CONVENTIONS:
         assert f"{conv}: missing" in msg
     assert "l_toe (Toes_L)" in msg and "r_wrist (Hand_R)" in msg
-    assert "CONVENTIONS in fpca_robot/motion/skeletons.py" in msg
+    assert "detect_roles" in msg and "--skeleton-map" in msg
 
 
 def test_unknown_role_is_an_error() -> None:
