@@ -92,10 +92,11 @@ def screen_clips(paths: Sequence[Path], *, skeleton_map: str | None = None,
                 motion = read_clip(path, skeleton_map)
                 if first is not None and same_skeleton \
                         and not motion.skeleton.same_topology(first.skeleton):
-                    raise _SkipError(f"another skeleton ({motion.skeleton.n_joints} joints, first "
-                                f"{', '.join(motion.skeleton.names[:3])}) than "
-                                f"{Path(first.name).name}'s ({first.skeleton.n_joints} "
-                                "joints)")
+                    ours, theirs = set(first.skeleton.names), set(motion.skeleton.names)
+                    diff = ", ".join(sorted(theirs ^ ours)[:4]) or "same names, other parents"
+                    raise _SkipError(f"another skeleton than {Path(first.name).name}'s "
+                                     f"({motion.skeleton.n_joints} joints vs "
+                                     f"{first.skeleton.n_joints}; not in both: {diff})")
                 detect_roles(motion.skeleton, str(path), motion)
                 extra = check(motion) if check is not None else None
             except FileNotFoundError as exc:

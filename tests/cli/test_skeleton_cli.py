@@ -173,3 +173,39 @@ def test_cycles_folder_with_bad_clips(walk: Motion, tmp_path: Path,
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
     assert err.startswith("fpca-robot cycles: error: no usable clip among 2: b_broken.bvh: "
                           "line 3: the file ends inside the HIERARCHY")
+
+
+def test_fit_skips_a_clip_of_another_skeleton(walk: Motion, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "clips"
+    folder.mkdir()
+    for k in range(3):
+        write_bvh(generate_clip("walk", seed=k, clip_index=k), folder / f"walk_{k}.bvh")
+    write_bvh(renamed(walk, "builtin", "rokoko"), folder / "walk_rokoko.bvh")
+    out = tmp_path / "m.npz"
+    assert main(["fit", str(folder), "-o", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["n_clips"] == info["files_used"] == 3
+    [skip] = info["skipped"]
+    assert skip["clip"].endswith("walk_rokoko.bvh")
+    assert skip["reason"] == ("another skeleton than walk_0.bvh's (21 joints vs 21; "
+                            "not in both: Chest, LeftLeg, LeftShin, LeftThigh)")
+
+
+def test_root_of_a_renamed_clip_is_the_original_root(mocap_dir: Path, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    from fpca_robot.motion.bvh import read_bvh
+
+    src = mocap_dir / "bandai_dataset2" / "dataset-2_walk_normal_005.bvh"
+    odd = tmp_path / "odd.bvh"
+    write_bvh(renamed(read_bvh(src), "bandai", MEANINGLESS), odd)
+    reports = []
+    for clip in (src, odd):
+        assert main(["root", str(clip), "--json"]) == 0
+        rep = _json(capsys)
+        assert isinstance(rep, dict)
+        reports.append({k: v for k, v in rep.items() if k not in ("input",)})
+    flat = [{k: v for k, v in r.items() if isinstance(v, float)} for r in reports]
+    assert flat[0] == pytest.approx(flat[1], rel=1e-6) and len(flat[0]) >= 4
+    for key in ("footfalls", "stance_fraction"):
+        assert reports[0][key] == reports[1][key]

@@ -178,3 +178,32 @@ def test_map_naming_a_missing_joint_lists_the_joints(walk: Motion, tmp_path: Pat
     with pytest.raises(RetargetError, match=r"map.toml: \[roles\] l_hip = 'Thigh_L': "
                                             r".* has no such joint; its joints: Hips, Spine"):
         apply_skeleton_map(walk, {"l_hip": "Thigh_L"}, tmp_path / "map.toml")
+
+
+def _with_end_joints(motion: Motion) -> Motion:
+    """The built-in clip with Mixamo-style end joints (HeadTop_End, Left/RightToe_End)."""
+    sk = motion.skeleton
+    tips = {"Head": (0.0, 0.18, 0.0), "LeftToe": (0.0, 0.0, 0.06), "RightToe": (0.0, 0.0, 0.06)}
+    names = list(sk.names) + [("HeadTop" if n == "Head" else n) + "_End" for n in tips]
+    parents = list(sk.parents) + [sk.index(n) for n in tips]
+    offsets = np.vstack([sk.offsets, np.array(list(tips.values()))])
+    k = len(tips)
+    skel = Skeleton(tuple(names), np.array(parents), offsets, sk.rotation_orders + ("ZXY",) * k,
+                    sk.position_channels + ("",) * k,
+                    sk.channel_layout + (("Zrotation", "Xrotation", "Yrotation"),) * k,
+                    {}, sk.up_axis, sk.unit_m)
+    rot = np.concatenate([motion.rotations, np.tile(np.eye(3), (motion.n_frames, k, 1, 1))],
+                         axis=1)
+    tr = np.concatenate([motion.translations, np.repeat(offsets[None, -k:], motion.n_frames,
+                                                        axis=0)], axis=1)
+    return Motion(skel, rot, tr, motion.fps, "ends.bvh")
+
+
+def test_end_joints_are_not_roles_by_names_or_shape(walk: Motion) -> None:
+    ends = _with_end_joints(walk)
+    want = dict(detect_roles(walk.skeleton, motion=walk).joints)
+    assert dict(detect_roles(ends.skeleton, motion=ends).joints) == want
+    odd = dataclasses.replace(ends.skeleton, names=tuple(f"j{i:02d}" for i in
+                                                         range(ends.skeleton.n_joints)))
+    shaped = detect_roles(odd, motion=Motion(odd, ends.rotations, ends.translations, ends.fps))
+    assert dict(shaped.joints) == want and shaped.convention == "shape"
