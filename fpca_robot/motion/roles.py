@@ -258,8 +258,8 @@ def detect_roles(skeleton: Skeleton, name: str = "skeleton", motion: Motion | No
     how: dict[str, str] = {r: "map" for r in given}
     joints = dict(given)
     if len(joints) < len(ROLES):
-        by_name, problems = name_roles(skeleton)
-        if not problems:
+        by_name, _ = name_roles(skeleton)
+        if set(given) | set(by_name) >= set(ROLES):  # the names, completed by the map
             joints.update({r: j for r, j in by_name.items() if r not in given})
             how.update({r: "pattern" for r in by_name if r not in given})
         else:

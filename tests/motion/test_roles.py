@@ -207,3 +207,18 @@ def test_end_joints_are_not_roles_by_names_or_shape(walk: Motion) -> None:
                                                          range(ends.skeleton.n_joints)))
     shaped = detect_roles(odd, motion=Motion(odd, ends.rotations, ends.translations, ends.fps))
     assert dict(shaped.joints) == want and shaped.convention == "shape"
+
+
+def test_map_completes_what_the_names_miss(walk: Motion) -> None:
+    """Names that give all but the toes, plus a map naming the toes: no shape needed."""
+    clip = renamed(walk, "builtin", "lafan1")
+    names = list(clip.skeleton.names)
+    for side in ("Left", "Right"):
+        names[names.index(f"{side}Toe")] = f"{side}Digit"
+    odd = dataclasses.replace(clip.skeleton, names=tuple(names))
+    assert not any(r.endswith("_toe") for r in name_roles(odd)[0])
+    mapped = apply_skeleton_map(Motion(odd, clip.rotations, clip.translations, clip.fps),
+                                {"l_toe": "LeftDigit", "r_toe": "RightDigit"})
+    got = detect_roles(mapped.skeleton, use_shape=False)
+    assert got.how["l_toe"] == "map" and got.how["l_knee"] == "pattern"
+    assert dict(got.joints) == dict(detect_roles(walk.skeleton).joints)
