@@ -277,6 +277,12 @@ def detect_roles(skeleton: Skeleton, name: str = "skeleton", motion: Motion | No
                 said = (f"the names miss {', '.join(open_roles[:6])}"
                         f"{' and more' if len(open_roles) > 6 else ''}" if by_name
                         else "the names match no role")
+                bare = [by_name[f"{side}_ankle"] for side in "lr" if f"{side}_ankle" in by_name
+                        and f"{side}_toe" not in by_name
+                        and not skeleton.children(by_name[f"{side}_ankle"])]
+                if bare:
+                    said += (f" ({', '.join(skeleton.names[j] for j in bare)} end in an End "
+                             "Site: the toe role needs a joint)")
                 shape = f"; by shape: {shape_problem}" if shape_problem else ""
                 joints_shown = ", ".join(skeleton.names[:10]) + (
                     ", ..." if skeleton.n_joints > 10 else "")

@@ -222,3 +222,18 @@ def test_map_completes_what_the_names_miss(walk: Motion) -> None:
     got = detect_roles(mapped.skeleton, use_shape=False)
     assert got.how["l_toe"] == "map" and got.how["l_knee"] == "pattern"
     assert dict(got.joints) == dict(detect_roles(walk.skeleton).joints)
+
+
+def test_feet_without_toe_joints_are_named_in_the_error(walk: Motion) -> None:
+    """Perception Neuron's exports end the feet in End Sites: not supported, said clearly."""
+    sk = walk.skeleton
+    keep = [j for j, n in enumerate(sk.names) if not n.endswith("Toe")]
+    names = tuple(sk.names[j] for j in keep)
+    parents = np.array([keep.index(int(sk.parents[j])) if j else -1 for j in keep])
+    skel = Skeleton(names, parents, sk.offsets[keep], tuple(sk.rotation_orders[j] for j in keep),
+                    tuple(sk.position_channels[j] for j in keep),
+                    tuple(sk.channel_layout[j] for j in keep), {}, sk.up_axis, sk.unit_m)
+    with pytest.raises(RetargetError, match=r"the names miss l_toe, r_toe \(LeftFoot, "
+                                            r"RightFoot end in an End Site: the toe role "
+                                            r"needs a joint\); by shape: the chain from Hips"):
+        detect_roles(skel, "neuron.bvh")
