@@ -32,14 +32,19 @@ def add_clip_options(parser: argparse.ArgumentParser, *, many: bool = True) -> N
 
 
 def read_clip(path: str | Path, skeleton_map: str | None = None) -> Any:
-    """One BVH clip, its skeleton carrying the map file's roles (when given)."""
+    """One BVH clip, its skeleton carrying the map file's roles (when given).
+
+    Feet that end in an End Site get a toe joint there
+    (:func:`fpca_robot.motion.roles_ends.with_toe_joints`).
+    """
     from fpca_robot.motion.bvh import read_bvh
+    from fpca_robot.motion.roles_ends import with_toe_joints
     from fpca_robot.motion.roles_map import apply_skeleton_map, read_skeleton_map
 
     motion = read_bvh(path)
     if skeleton_map:
         motion = apply_skeleton_map(motion, read_skeleton_map(skeleton_map), skeleton_map)
-    return motion
+    return with_toe_joints(motion)
 
 
 @dataclass

@@ -209,3 +209,15 @@ def test_root_of_a_renamed_clip_is_the_original_root(mocap_dir: Path, tmp_path: 
     assert flat[0] == pytest.approx(flat[1], rel=1e-6) and len(flat[0]) >= 4
     for key in ("footfalls", "stance_fraction"):
         assert reports[0][key] == reports[1][key]
+
+
+def test_skeleton_of_a_file_whose_feet_end_in_end_sites(walk: Motion, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from motion.test_roles import without_toes
+
+    path = tmp_path / "neuron.bvh"
+    write_bvh(renamed(without_toes(walk), "builtin", "perception_neuron"), path)
+    assert main(["skeleton", str(path), "--json"]) == 0
+    rep = _json(capsys)
+    assert isinstance(rep, dict) and rep["joints"] == walk.skeleton.n_joints
+    assert rep["roles"]["l_toe"] == {"joint": "LeftFoot_Toe", "how": "pattern"}

@@ -224,16 +224,42 @@ def test_map_completes_what_the_names_miss(walk: Motion) -> None:
     assert dict(got.joints) == dict(detect_roles(walk.skeleton).joints)
 
 
-def test_feet_without_toe_joints_are_named_in_the_error(walk: Motion) -> None:
-    """Perception Neuron's exports end the feet in End Sites: not supported, said clearly."""
-    sk = walk.skeleton
+def without_toes(motion: Motion) -> Motion:
+    """The built-in clip with its toe joints turned into End Sites of the feet."""
+    sk = motion.skeleton
     keep = [j for j, n in enumerate(sk.names) if not n.endswith("Toe")]
     names = tuple(sk.names[j] for j in keep)
     parents = np.array([keep.index(int(sk.parents[j])) if j else -1 for j in keep])
+    ends = {keep.index(sk.index(f"{side}Foot")): sk.offsets[sk.index(f"{side}Toe")]
+            for side in ("Left", "Right")}
     skel = Skeleton(names, parents, sk.offsets[keep], tuple(sk.rotation_orders[j] for j in keep),
                     tuple(sk.position_channels[j] for j in keep),
-                    tuple(sk.channel_layout[j] for j in keep), {}, sk.up_axis, sk.unit_m)
+                    tuple(sk.channel_layout[j] for j in keep), ends, sk.up_axis, sk.unit_m)
+    return Motion(skel, motion.rotations[:, keep], motion.translations[:, keep], motion.fps,
+                  "neuron.bvh")
+
+
+def test_feet_without_toe_joints_are_named_in_the_error(walk: Motion) -> None:
+    """Feet ending in End Sites: the roles need toe joints, and the message says so."""
+    skel = without_toes(walk).skeleton
     with pytest.raises(RetargetError, match=r"the names miss l_toe, r_toe \(LeftFoot, "
                                             r"RightFoot end in an End Site: the toe role "
                                             r"needs a joint\); by shape: the chain from Hips"):
         detect_roles(skel, "neuron.bvh")
+
+
+def test_end_sites_of_bare_feet_become_toe_joints(walk: Motion) -> None:
+    """Perception Neuron-style feet: a toe joint at the End Site, found by the names."""
+    from fpca_robot.motion.kinematics import joint_positions
+    from fpca_robot.motion.roles_ends import bare_ankles, with_toe_joints
+
+    bare = renamed(without_toes(walk), "builtin", "perception_neuron")
+    assert [bare.skeleton.names[j] for j in bare_ankles(bare.skeleton)] == ["LeftFoot",
+                                                                             "RightFoot"]
+    toed = with_toe_joints(bare)
+    roles = detect_roles(toed.skeleton, motion=toed)
+    assert roles.name("l_toe") == "LeftFoot_Toe" and roles.how["r_toe"] == "pattern"
+    i, j = walk.skeleton.index("LeftToe"), roles.index("l_toe")
+    np.testing.assert_allclose(joint_positions(toed, [j]), joint_positions(walk, [i]),
+                               atol=1e-12)
+    assert with_toe_joints(walk) is walk

@@ -96,3 +96,25 @@ def test_robot_without_a_role_map_says_what_to_add(robot: RobotConfig, walk: Mot
     with pytest.raises(ConfigError, match=r"no joint map for this skeleton \(roles found by "
                                           r"pattern\).*add a \[map.pattern\] table"):
         skeleton_joint_map(odd, calibrate(clip))
+
+
+def test_feet_ending_in_end_sites_retarget_as_with_toe_joints(
+        robot: RobotConfig, walk: Motion) -> None:
+    """The made toe joint stands where the toe was: the same angles as the clip whose toes
+    never bend and have no tip (what an End Site foot can tell)."""
+    import dataclasses
+
+    from motion.test_roles import without_toes
+
+    from fpca_robot.motion.roles_ends import with_toe_joints
+
+    clip = with_toe_joints(renamed(without_toes(walk), "builtin", "perception_neuron"))
+    sk = walk.skeleton
+    toes = [sk.index("LeftToe"), sk.index("RightToe")]
+    rot = walk.rotations.copy()
+    rot[:, toes] = np.eye(3)
+    flat_sk = dataclasses.replace(sk, end_sites={j: (np.zeros(3) if j in toes else e)
+                                                 for j, e in sk.end_sites.items()})
+    flat = Motion(flat_sk, rot, walk.translations, walk.fps, "flat")
+    q = retarget(clip, robot).trajectory.q
+    assert np.abs(q - retarget(flat, robot).trajectory.q).max() <= 1e-9
