@@ -282,7 +282,8 @@ def detect_roles(skeleton: Skeleton, name: str = "skeleton", motion: Motion | No
                         and not skeleton.children(by_name[f"{side}_ankle"])]
                 if bare:
                     said += (f" ({', '.join(skeleton.names[j] for j in bare)} end in an End "
-                             "Site: the toe role needs a joint)")
+                             "Site: the toe role needs a joint; with_toe_joints of "
+                             "fpca_robot.motion.roles_ends makes one)")
                 shape = f"; by shape: {shape_problem}" if shape_problem else ""
                 joints_shown = ", ".join(skeleton.names[:10]) + (
                     ", ..." if skeleton.n_joints > 10 else "")

@@ -244,7 +244,9 @@ def test_feet_without_toe_joints_are_named_in_the_error(walk: Motion) -> None:
     skel = without_toes(walk).skeleton
     with pytest.raises(RetargetError, match=r"the names miss l_toe, r_toe \(LeftFoot, "
                                             r"RightFoot end in an End Site: the toe role "
-                                            r"needs a joint\); by shape: the chain from Hips"):
+                                            r"needs a joint; with_toe_joints of "
+                                            r"fpca_robot.motion.roles_ends makes one\); "
+                                            r"by shape: the chain from Hips"):
         detect_roles(skel, "neuron.bvh")
 
 
