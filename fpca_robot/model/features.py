@@ -2,7 +2,7 @@
 
 Per frame, the pose is a vector of rotation vectors, one per varying joint:
 
-- the **pelvis** (the ``pelvis`` role of :mod:`fpca_robot.motion.skeletons`, or the root) in the
+- the **pelvis** (the ``pelvis`` role of :mod:`fpca_robot.motion.roles`, or the root) in the
   world frame after removing the clip's heading: a rotation about the up axis so that the
   clip's travel (first to last pelvis position) points forward (+Z with Y up, +X with Z up);
 - every other joint below it, in its local frame.
@@ -135,7 +135,7 @@ class FeatureSpec:
                                f"{list(m.skeleton.names[:3])}) differs from "
                                f"{motions[0].name}'s ({skel.n_joints} joints, first "
                                f"{list(skel.names[:3])})")
-        pelvis = pelvis_index(skel)
+        pelvis = pelvis_index(skel, motions[0])
         chain = ancestors(skel, pelvis)[:-1]
         cand = [pelvis] + [j for j in range(skel.n_joints)
                            if j != pelvis and descends_from(skel, j, pelvis)]

@@ -29,13 +29,17 @@ def up_forward(skeleton: Skeleton) -> tuple[int, int, int]:
     return up_forward_axes(skeleton.up_axis)
 
 
-def pelvis_index(skeleton: Skeleton) -> int:
-    """Index of the pelvis joint (the root where no joint has the pelvis role)."""
+def pelvis_index(skeleton: Skeleton, motion: Motion | None = None) -> int:
+    """Index of the pelvis joint; the root where no pelvis is found.
+
+    The roles come from :func:`fpca_robot.motion.roles.detect_roles`: from the names, or
+    from the shape of ``motion``'s poses.
+    """
     from fpca_robot.errors import RetargetError
-    from fpca_robot.motion.skeletons import role_index
+    from fpca_robot.motion.roles import detect_roles
 
     try:
-        return role_index(skeleton, "pelvis")
+        return detect_roles(skeleton, motion=motion).index("pelvis")
     except RetargetError:
         return 0
 
