@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -106,6 +107,7 @@ class _Progress:
                         bar_format="{desc}{n_fmt}/{total_fmt} steps |{bar}| "
                         "{elapsed} {postfix}", dynamic_ncols=True)
         self._last = ""
+        self._shown = 0.0
 
     def started(self, step: Any) -> None:
         self.bar.set_description(step.label)
@@ -116,10 +118,15 @@ class _Progress:
         self.bar.update(1)
 
     def tick(self, step: str, done: int, total: int) -> None:
+        """Show ``done/total`` inside a step, redrawn at most twice a second (and at the end)."""
         text = f"{done}/{total}"
         if text != self._last:
             self._last = text
-            self.bar.set_postfix_str(text, refresh=done == total)
+            now = time.monotonic()
+            redraw = done == total or now - self._shown >= 0.5
+            if redraw:
+                self._shown = now
+            self.bar.set_postfix_str(text, refresh=redraw)
 
     def close(self) -> None:
         self.bar.close()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -90,13 +91,15 @@ def test_sigint_during_streaming_exits_130_and_leaves_complete_files(tmp_path: P
                             env=env)
     assert proc.stderr is not None
     seen = b""
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
     os.set_blocking(proc.stderr.fileno(), False)
-    while b"streaming to the servo twin" not in seen:
+    streaming = re.compile(rb"streaming to the servo twin[^\r\n]*, ([0-9]+)/[0-9]+")
+    while not any(int(k) >= 60 for k in streaming.findall(seen)):
+        # until the first trajectory has streamed some cycles (the display redraws twice a
+        # second): a Ctrl-C well inside the stream, however long the set-up took
         assert time.monotonic() < deadline and proc.poll() is None, seen.decode()[-2000:]
         seen += proc.stderr.read() or b""
         time.sleep(0.05)
-    time.sleep(1.5)  # well inside the first trajectory's stream
     proc.send_signal(signal.SIGINT)
     try:
         rest_out, rest_err = proc.communicate(timeout=30)
