@@ -86,7 +86,7 @@ def _clips(paths: Sequence[str | os.PathLike[str]], done: set[str], opt_sha: str
             else:
                 seen.add(key)
                 record(error_record(path, key, opt_sha, f"{path}: cannot read: "
-                                    f"{exc.strerror or exc}", robot=robot))
+                                    f"{exc.strerror or exc}", robot=robot, worker="client"))
             continue
         sha = sha256_hex(data)
         if sha in done or sha in seen:
@@ -131,10 +131,10 @@ def _stream(client: Any, todo: Iterator[_Todo], bundle: RobotBundle, options: Ba
                 rec = fut.result()
             except KilledWorker as exc:
                 rec = error_record(path, sha, opt_sha, f"{path}: every worker that ran it "
-                                   f"died ({exc})", robot=bundle.name, worker="-")
+                                   f"died ({exc})", robot=bundle.name, worker="client")
             except Exception as exc:  # a task that failed outside run_clip's own guard
                 rec = error_record(path, sha, opt_sha, f"{path}: {type(exc).__name__}: "
-                                   f"{exc}", robot=bundle.name, worker="-")
+                                   f"{exc}", robot=bundle.name, worker="client")
             fut.release()
             record(rec)
             if n % 64 == 0:  # the cluster may have grown or shrunk

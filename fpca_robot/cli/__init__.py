@@ -33,6 +33,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "root",
     "validate",
     "sweep",
+    "batch",
+    "report",
     "mock_bus",
     "play",
 )
