@@ -101,3 +101,11 @@ def test_store_refuses_other_files(tmp_path: Path) -> None:
         ResultStore(text)
     with pytest.raises(BatchError, match="no such results database"):
         list(read_runs(tmp_path / "missing.sqlite"))
+
+
+def test_readme_documents_every_column() -> None:
+    from batch.batch_clips import REPO
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    for name in NAMES:
+        assert f"| `{name}` |" in readme, name
