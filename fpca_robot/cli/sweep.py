@@ -36,6 +36,12 @@ examples:
   fpca-robot sweep model.npz --robot configs/op3.toml --grid 4x3 -o sweep/
   fpca-robot sweep model.npz --grid -2:2:5 --no-physics --jobs 2 -o sweep/ --json
   fpca-robot sweep robot_model.npz --grid 3x3 --respect-limits -o sweep_robot/
+  fpca-robot sweep model.npz --grid 8x8 --scheduler tcp://scheduler-host:8786 -o sweep/
+
+Points run in a process pool of --jobs workers by default; --dask runs them on a local
+Dask cluster of --jobs workers and --scheduler on an existing one (the executor of
+'fpca-robot batch': the model and robot files travel with the tasks). The outputs do not
+depend on where the points ran.
 
 output (in -o DIR, written only when every point is done):
   sweep.csv   one row per point: point, sd_i, alpha_i[, alpha_used_i], frames,
@@ -175,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=n, desc="sweep", unit="point", disable=None, leave=False,
               file=sys.stderr) as bar:
         result = run_sweep(args.model, args.robot, grid, options, jobs=args.jobs,
-                           progress=bar.update)
+                           progress=bar.update, scheduler=args.scheduler, dask=args.dask)
     report = sweep_json(result, args.model)
     _write_outputs(result, out_dir, report)
     if args.json:
@@ -210,6 +216,11 @@ def register(subparsers: Any) -> None:
                    help="half-width in sd of axes given as a count (default 2)")
     p.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
                    help="worker processes (default: the number of CPUs; 1: no workers)")
+    p.add_argument("--dask", action="store_true",
+                   help="run the points on a local Dask cluster of --jobs workers (the "
+                   "executor of 'batch') instead of a process pool")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run the points on this existing Dask cluster")
     p.add_argument("--no-physics", action="store_true", help="skip physics playback")
     p.add_argument("--method", choices=("map", "ik"), default="ik",
                    help="retargeting method of human models (default: ik)")

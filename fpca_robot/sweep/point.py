@@ -124,8 +124,11 @@ def _model_format(path: str) -> str | None:
     return str(fmt) if fmt.ndim == 0 and fmt.dtype.kind == "U" else None
 
 
-def load_setup(model_path: str, robot: str, options: SweepOptions) -> SweepSetup:
+def load_setup(model_path: str, robot: Any, options: SweepOptions) -> SweepSetup:
     """Load a human or robot model (told apart by the file's ``format``) and the robot.
+
+    ``robot`` is a ``.toml`` file or name, or a loaded
+    :class:`~fpca_robot.robot.config.RobotConfig`.
 
     Raises:
         ModelFileError: the model file is missing, corrupt or foreign.
@@ -133,14 +136,14 @@ def load_setup(model_path: str, robot: str, options: SweepOptions) -> SweepSetup
         SweepError: a robot model whose joints are not the robot's, or bad options.
     """
     from fpca_robot.model.robot_file import FORMAT as ROBOT_FORMAT
-    from fpca_robot.robot.config import load_robot
+    from fpca_robot.robot.config import RobotConfig, load_robot
 
     if options.method not in ("map", "ik"):
         raise SweepError(f"method {options.method!r}: expected map or ik")
     if options.cycles < 1 or not np.isfinite(options.fps) or options.fps <= 0:
         raise SweepError(f"cycles {options.cycles} and fps {options.fps}: expected >= 1 "
                          "and > 0")
-    config = load_robot(robot)
+    config = robot if isinstance(robot, RobotConfig) else load_robot(robot)
     if _model_format(model_path) == ROBOT_FORMAT:
         from fpca_robot.model.robot_model import RobotMotionModel
 

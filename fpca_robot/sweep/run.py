@@ -177,8 +177,23 @@ def _run_parallel(setup: SweepSetup, model_path: str, robot: str, options: Sweep
     return [results[i] for i in range(pts.shape[0])]
 
 
+def _run_on_dask(model_path: str, robot: str, options: SweepOptions, pts: FloatArray,
+                 scheduler: str | None, workers: int | None,
+                 progress: Progress | None) -> tuple[list[PointResult], int]:
+    """The points on the batch executor, and the cluster's worker threads."""
+    from fpca_robot.batch.executor import open_client
+    from fpca_robot.batch.robot_bundle import bundle_robot
+    from fpca_robot.sweep.on_dask import run_points_on_dask
+
+    bundle = bundle_robot(robot)
+    with open_client(scheduler, workers) as client:
+        threads = int(sum(client.nthreads().values()))
+        return run_points_on_dask(client, model_path, bundle, options, pts, progress), threads
+
+
 def run_sweep(model_path: str, robot: str, grid: Grid, options: SweepOptions, *,
-              jobs: int | None = None, progress: Progress | None = None) -> SweepResult:
+              jobs: int | None = None, progress: Progress | None = None,
+              scheduler: str | None = None, dask: bool = False) -> SweepResult:
     """Evaluate every grid point.
 
     Args:
@@ -188,6 +203,10 @@ def run_sweep(model_path: str, robot: str, grid: Grid, options: SweepOptions, *,
         options: synthesis and validation options.
         jobs: worker processes (default: the CPUs); 1 runs in this process.
         progress: called with 1 after each point.
+        scheduler: run the points on this Dask scheduler's cluster
+            (:mod:`fpca_robot.sweep.on_dask`); ``jobs`` is then the cluster's threads.
+        dask: run the points on a local Dask cluster of ``jobs`` worker processes
+            instead of the process pool.
 
     Raises:
         SweepError: more grid axes than eigen-motions, or ``jobs < 1``.
@@ -206,7 +225,10 @@ def run_sweep(model_path: str, robot: str, grid: Grid, options: SweepOptions, *,
     pts = grid.points()
     n_jobs = min(n_jobs, pts.shape[0])
     start = time.perf_counter()
-    if n_jobs == 1:
+    if scheduler is not None or dask:
+        out, n_jobs = _run_on_dask(model_path, robot, options, pts, scheduler,
+                                   None if scheduler is not None else n_jobs, progress)
+    elif n_jobs == 1:
         out = []
         with _one_blas_thread():
             for i in range(pts.shape[0]):
