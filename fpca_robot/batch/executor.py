@@ -66,9 +66,11 @@ def open_client(scheduler: str | None = None, workers: int | None = None, *,
         finally:
             client.close()
         return
+    # The scheduler's HTTP server (health and metrics routes) on a free loopback port,
+    # without the dashboard.
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                           processes=True, host="127.0.0.1", dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                           scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR)
     try:
         client = Client(cluster, timeout=timeout_s)
         try:

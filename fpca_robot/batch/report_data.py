@@ -126,7 +126,7 @@ def load_report(db: str | os.PathLike[str], *, n_worst: int = 10) -> ReportData:
         "last": finished[-1] if finished else None,
     }
     cols = [c for c, _ in TABLE_COLUMNS]
-    rows = sorted(({c: r.get(c) for c in cols} for r in runs), key=lambda r: r["clip_path"])
+    rows = sorted(({c: r.get(c) for c in cols} for r in runs), key=lambda r: str(r["clip_path"]))
     worst = [r for r in sorted(rows, key=_badness) if r["status"] != "passed"][:n_worst]
     checks = [CheckRate(n, hard[n], passed[n], total[n]) for n in hard]
     return ReportData(os.fspath(db), summary, checks, values, worst, rows)

@@ -90,6 +90,9 @@ class ResultStore:
         self._con = _connect(self.path, create=True)
         try:
             self._con.execute("PRAGMA journal_mode=WAL")
+            # In WAL mode a commit then survives the process (Ctrl-C, a crash) without
+            # waiting for the disk; only a power cut can lose the last ones.
+            self._con.execute("PRAGMA synchronous=NORMAL")
             version = self._con.execute("PRAGMA user_version").fetchone()[0]
             tables = {r[0] for r in self._con.execute(
                 "SELECT name FROM sqlite_master WHERE type='table'")}

@@ -10,6 +10,7 @@ with one BLAS thread (the matrices are small; the worker's cores go to other cli
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -33,6 +34,28 @@ def worker_name() -> str:
         return str(get_worker().address)
     except (ImportError, ValueError):
         return f"{socket.gethostname()}:{os.getpid()}"
+
+
+_PROCESS_LIMIT: list[Any] = []
+
+
+def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+    """One BLAS thread for a task.
+
+    Set once for good in a Dask worker process (setting it costs about 10 ms, the loaded
+    libraries being searched each time), around the task elsewhere.
+    """
+    from fpca_robot.model.motion_model import _blas_single_thread
+
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return _blas_single_thread()
+    if not _PROCESS_LIMIT:
+        _PROCESS_LIMIT.append(_blas_single_thread())  # kept: the limit stays in force
+    return contextlib.nullcontext()
 
 
 def _now() -> str:
@@ -132,13 +155,12 @@ def run_clip(clip_path: str, data: bytes, robot: RobotBundle,
         ``version``, ``robot`` and the value columns (:data:`~fpca_robot.batch.store.COLUMNS`).
     """
     from fpca_robot import __version__
-    from fpca_robot.model.motion_model import _blas_single_thread
 
     start = time.perf_counter()
     clip_sha = sha256_hex(data)
     opt_sha = options.digest(robot.digest)
     try:
-        with _blas_single_thread():
+        with _one_blas_thread():
             report, values = _run(clip_path, data, robot, options)
     except Exception as exc:  # a bad clip must not stop the batch
         message = str(exc) or type(exc).__name__
