@@ -40,12 +40,6 @@ def bandai_dir_or_none() -> Path | None:
     return folder if (folder / "dataset-2_run_normal_001.bvh").is_file() else None
 
 
-def _blas_threads() -> list[int]:
-    from threadpoolctl import threadpool_info
-
-    return [int(i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
-
-
 def _rows(db: Path) -> list[dict[str, object]]:
     con = sqlite3.connect(db)
     con.row_factory = sqlite3.Row
@@ -121,9 +115,12 @@ def test_batch_on_a_scheduler_with_two_workers(tmp_path: Path, clips: list[Path]
     assert len(rows) == len(clips)
     assert {r["worker"] for r in rows} <= workers
     # Each worker that ran a clip computes with one BLAS thread from then on.
-    blas = cluster.client.run(_blas_threads)
+    from threadpoolctl import threadpool_info
+
+    info = cluster.client.run(threadpool_info)
     for address in {str(r["worker"]) for r in rows}:
-        assert blas[address] and set(blas[address]) == {1}, blas
+        blas = {int(i["num_threads"]) for i in info[address] if i["user_api"] == "blas"}
+        assert blas == {1}, info[address]
 
 
 def test_worker_killed_mid_batch_loses_no_clip_and_runs_none_twice(
