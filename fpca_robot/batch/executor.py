@@ -22,7 +22,7 @@ from typing import Any
 
 from fpca_robot.batch.options import BatchError
 
-__all__ = ["default_workers", "open_client"]
+__all__ = ["dask_setup", "default_workers", "open_client"]
 
 
 def default_workers() -> int:
@@ -31,6 +31,18 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def dask_setup(worker: Any) -> None:
+    """Preload of the local cluster's workers: Ctrl-C is the client's to handle.
+
+    A terminal's Ctrl-C reaches every process of its group, the local workers too; the
+    client then cancels the batch and closes the cluster, which ends them.
+    """
+    import signal
+
+    with contextlib.suppress(ValueError):  # not the main thread: nothing to change
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
@@ -70,7 +82,8 @@ def open_client(scheduler: str | None = None, workers: int | None = None, *,
     # without the dashboard.
     cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                            processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                           scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR)
+                           scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR,
+                           preload=[__name__])
     try:
         client = Client(cluster, timeout=timeout_s)
         try:

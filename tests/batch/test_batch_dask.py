@@ -161,3 +161,43 @@ def test_worker_killed_mid_batch_loses_no_clip_and_runs_none_twice(
     for sha in lost:
         assert by_sha[sha]["worker"] != killed["address"]
         assert by_sha[sha]["status"] in ("passed", "failed")
+
+
+def test_ctrl_c_exits_130_and_keeps_every_finished_clip(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from batch.batch_clips import worker_env
+
+    from fpca_robot.demo.family import write_family
+
+    write_family(tmp_path / "lib", clips_per_family=2)
+    db = tmp_path / "results.sqlite"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "fpca_robot", "batch", str(tmp_path / "lib"), "--db", str(db),
+         "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=worker_env(),
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 150
+        rows_before = 0
+        while rows_before < 1:
+            assert proc.poll() is None and time.monotonic() < deadline, "no clip finished"
+            time.sleep(0.2)
+            if db.is_file():
+                try:
+                    rows_before = len(_rows(db))
+                except sqlite3.OperationalError:  # the table is being created
+                    rows_before = 0
+        os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole group
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    text = err.decode()
+    assert proc.returncode == 130, text
+    assert "interrupted" in text and "Traceback" not in text, text
+    rows = _rows(db)
+    assert rows_before <= len(rows) < 10
+    assert all(r["status"] in ("passed", "failed") and r["report"] for r in rows)
