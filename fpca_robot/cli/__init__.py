@@ -34,6 +34,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "root",
     "validate",
     "sweep",
+    "batch",
+    "report",
     "mock_bus",
     "scan",
     "play",

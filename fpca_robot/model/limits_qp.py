@@ -27,7 +27,6 @@ that stays most violated there.
 
 from __future__ import annotations
 
-import contextlib
 import time as _time
 from dataclasses import dataclass
 from typing import Any, NoReturn
@@ -36,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.errors import InfeasibleMotionError, SynthesisError
+from fpca_robot.fda.threads import blas_single_thread
 from fpca_robot.model.limit_constraints import KINDS, LimitConstraints, build_constraints
 from fpca_robot.model.robot_model import RobotMotionModel
 
@@ -258,29 +258,9 @@ def respect_limits(model: RobotMotionModel, alpha_requested: ArrayLike, duration
             ``.time`` [s] name the constraint that stays most violated.
         SynthesisError: bad limits, coefficients, duration, rate or metric.
     """
-    with _blas_single_thread():
+    with blas_single_thread():
         return _respect_limits(model, alpha_requested, duration, q_min, q_max, qdot_max,
                                n_check=n_check, fps=fps, cycles=cycles, metric=metric)
-
-
-_CONTROLLER: list[Any] = []
-
-
-def _blas_single_thread() -> contextlib.AbstractContextManager[Any]:
-    """Limit BLAS to one thread while building and solving.
-
-    The products here are small; on a loaded machine a threaded BLAS spends more time
-    waking threads than computing (10x slower on 2 shared cores for the 1000-frame
-    constraint build). The controller is made once: scanning the loaded libraries costs
-    more than a synthesis.
-    """
-    if not _CONTROLLER:
-        from threadpoolctl import ThreadpoolController  # type: ignore[import-untyped]
-
-        _CONTROLLER.append(ThreadpoolController())
-    limiter: contextlib.AbstractContextManager[Any] = _CONTROLLER[0].limit(limits=1,
-                                                                           user_api="blas")
-    return limiter
 
 
 def _respect_limits(model: RobotMotionModel, alpha_requested: ArrayLike, duration: float,

@@ -12,7 +12,6 @@ model not the file) and synthesizes without the clips (:mod:`fpca_robot.model.sy
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +24,7 @@ from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.pipeline import FittedCurves, check_samples, fit_curves, make_basis
 from fpca_robot.fda.posepca import PosePCA
 from fpca_robot.fda.resample import resample
+from fpca_robot.fda.threads import blas_single_thread
 from fpca_robot.model.features import ClipFeatures, FeatureSpec, up_forward_axes
 from fpca_robot.model.options import MotionFitOptions
 from fpca_robot.motion.motion import Motion
@@ -144,7 +144,7 @@ class MotionModel(FittedCurves):
         """
         options = MotionFitOptions(dtw=dtw, dtw_window=dtw_window, smoothing=smoothing,
                                    beta=beta, cycles=cycles)
-        with _blas_single_thread():
+        with blas_single_thread():
             return cls._fit(motions, options, basis=basis, n_basis=n_basis,
                             n_samples=n_samples, pose_dims=pose_dims,
                             pose_energy=pose_energy, n_components=n_components)
@@ -258,22 +258,6 @@ class MotionModel(FittedCurves):
             "durations_s": [float(d) for d in self.durations],
             "mean_speed_m_per_s": float(self.speeds.mean() * self.spec.skeleton.unit_m),
         }
-
-
-def _blas_single_thread() -> contextlib.AbstractContextManager[Any]:
-    """Limit BLAS to one thread while fitting.
-
-    The fit's matrices are small, and a multi-threaded BLAS on a loaded machine spends
-    more time waking threads than computing (measured on 2 shared cores: the 46-clip fit
-    took 0.3-1.0 s with 2 BLAS threads, 0.25 s with 1).
-    """
-    try:
-        from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        return contextlib.nullcontext()
-    limiter: contextlib.AbstractContextManager[Any] = threadpool_limits(limits=1,
-                                                                       user_api="blas")
-    return limiter
 
 
 def _cut_cycles(clips: list[Motion], n_basis: int) -> list[Motion]:
