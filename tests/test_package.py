@@ -150,6 +150,14 @@ def test_the_motion_side_needs_no_mujoco() -> None:
     assert bad == []
 
 
+def test_only_the_command_line_imports_the_command_line() -> None:
+    """The library's modules run without the CLI (no import runs back up into it)."""
+    bad = sorted(f"{m} imports {d}" for m, deps in import_graph().items()
+                 if not m.startswith(("fpca_robot.cli", "fpca_robot.__main__"))
+                 for d in deps if d.startswith("fpca_robot.cli"))
+    assert bad == []
+
+
 def test_modules_are_small() -> None:
     big = {name: n for name, path in _source_files().items()
            if (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES}

@@ -86,7 +86,7 @@ def step_fit(state: DemoState) -> None:
 
 def step_plots(state: DemoState) -> None:
     """The spectrum, eigenfunction and coefficient-plane figures."""
-    from fpca_robot.cli.plot import write_model_figures
+    from fpca_robot.model.figures import write_model_figures
 
     for key, path in write_model_figures(state.model, state.options.out_dir).items():
         state.wrote(key, path)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fpca_robot.cli import main
-from fpca_robot.cli.plot import FIGURES, family_label, model_curves, sample_grid
+from fpca_robot.model.figures import FIGURES, family_label, model_curves, sample_grid
 from fpca_robot.model.motion_file import load_model, save_model
 from fpca_robot.model.motion_model import MotionModel
 
