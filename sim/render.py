@@ -29,12 +29,10 @@ def has_display() -> bool:
 if "MUJOCO_GL" not in os.environ and not has_display():
     os.environ["MUJOCO_GL"] = "egl"
 
-import contextlib  # noqa: E402
 import importlib  # noqa: E402
 import math  # noqa: E402
-import tempfile  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Callable, Iterator, Sequence  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 from types import TracebackType  # noqa: E402
@@ -236,33 +234,17 @@ class FrameRenderer:
         return np.asarray(self._renderer.render(), dtype=np.uint8)
 
 
-@contextlib.contextmanager
-def _temp_beside(path: Path) -> Iterator[Path]:
-    """A temporary file beside ``path`` (same suffix) that replaces it on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix,
-                                dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        yield tmp
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes it private; use the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-
-
 def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
                  path: str | os.PathLike[str], *, fps: float | None = None,
                  stance: ArrayLike | None = None, width: int = 640,
                  height: int = 480,
                  camera: str | None = "track", shadows: bool = False,
                  progress: Progress | None = None) -> RenderStats:
-    """Render frames to an ``.mp4`` (H.264) or ``.gif``, written atomically.
+    """Render frames to an ``.mp4`` (H.264) or ``.gif``.
+
+    The file is written in place: a caller that must not leave a half-written video
+    renders into a temporary path and moves it (as :func:`fpca_robot.fileio.atomic_path`
+    does; the suffix picks the format, so the temporary path keeps it).
 
     Args:
         model: the compiled scene.
@@ -302,14 +284,14 @@ def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
         fps = min(own, 60.0)
     picks = frame_indices(ta, fps)
     start = time.perf_counter()
-    with FrameRenderer(model, width, height, camera=camera, shadows=shadows) as fr, \
-            _temp_beside(out) as tmp:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with FrameRenderer(model, width, height, camera=camera, shadows=shadows) as fr:
         if suffix == ".mp4":
-            writer = imageio.get_writer(tmp, format="FFMPEG", fps=fps, codec="libx264",
+            writer = imageio.get_writer(out, format="FFMPEG", fps=fps, codec="libx264",
                                         macro_block_size=2, ffmpeg_log_level="error",
                                         ffmpeg_params=["-preset", "veryfast"])
         else:
-            writer = imageio.get_writer(tmp, format="GIF", mode="I",
+            writer = imageio.get_writer(out, format="GIF", mode="I",
                                         duration=1000.0 / fps, loop=0)
         with writer:
             for k in picks:

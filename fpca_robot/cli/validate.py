@@ -140,6 +140,7 @@ def run_render(args: argparse.Namespace) -> int:
     """Render the trajectory to a video file."""
     from tqdm import tqdm
 
+    from fpca_robot.fileio import atomic_path
     from fpca_robot.validation.stance import frames_stance
     from sim.render import frame_indices, render_video
 
@@ -148,10 +149,11 @@ def run_render(args: argparse.Namespace) -> int:
     n = int(frame_indices(t, fps).size) if fps is not None else None
     with tqdm(total=n, desc="render", unit="frame", disable=None, leave=False,
               file=sys.stderr) as bar:
-        stats = render_video(model, qpos, t, args.output, fps=fps,
-                             stance=frames_stance(model, qpos, t), width=args.width,
-                             height=args.height, progress=bar.update)
-    print(f"{stats.path}: {stats.frames} frames at {stats.fps:g} fps, {stats.width}x"
+        with atomic_path(args.output) as tmp:
+            stats = render_video(model, qpos, t, tmp, fps=fps,
+                                 stance=frames_stance(model, qpos, t), width=args.width,
+                                 height=args.height, progress=bar.update)
+    print(f"{args.output}: {stats.frames} frames at {stats.fps:g} fps, {stats.width}x"
           f"{stats.height}, {stats.seconds_per_frame * 1000:.0f} ms per frame")
     return 0
 

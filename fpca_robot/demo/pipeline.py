@@ -200,6 +200,7 @@ def step_video(state: DemoState) -> None:
     from fpca_robot.robot.scene import prepare
 
     try:
+        from fpca_robot.fileio import atomic_path
         from fpca_robot.validation.stance import frames_stance
         from sim.render import RenderError, render_video
     except ImportError as exc:  # pragma: no cover - mujoco without rendering support
@@ -216,10 +217,11 @@ def step_video(state: DemoState) -> None:
             state.hooks.tick("video", frames[0], total)
 
         try:
-            render_video(prep.model, prep.qpos, prep.t, state.path(f"{name}.mp4"),
-                         stance=frames_stance(prep.model, prep.qpos, prep.t),
-                         fps=opts.video_fps, width=opts.video_size[0],
-                         height=opts.video_size[1], progress=progress)
+            with atomic_path(state.path(f"{name}.mp4")) as tmp:
+                render_video(prep.model, prep.qpos, prep.t, tmp,
+                             stance=frames_stance(prep.model, prep.qpos, prep.t),
+                             fps=opts.video_fps, width=opts.video_size[0],
+                             height=opts.video_size[1], progress=progress)
         except RenderError as exc:
             state.skipped["video"] = f"offscreen rendering does not work here: {exc}"
             return
