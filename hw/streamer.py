@@ -36,7 +36,7 @@ __all__ = ["StreamConfig", "StreamStats", "Streamer", "minimum_jerk"]
 
 _log = logging.getLogger(__name__)
 # Stops after which the configured on_stop applies; after a fault, torque always goes off.
-_CLEAN = ("completed", "interrupted", "terminated")
+_CLEAN = ("completed", "interrupted", "terminated", "stop_command", "duration")
 
 
 def minimum_jerk(u: float) -> float:
@@ -249,13 +249,45 @@ class Streamer:
                 broadcast) before it propagates.
         """
         tt, qq = self._check_trajectory(t, q)
+        span = float(tt[-1] - tt[0])
+        t_list = tt.tolist()
+        played = self.config.loops * span
+
+        def source(u: float) -> NDArray[np.float64]:
+            return self._interp(t_list, qq, t_list[0] + (u % span if u < played else span))
+
+        return self.run_source(qq[0], source, played)
+
+    def run_source(self, first: ArrayLike, source: Callable[[float], ArrayLike],
+                   duration: float) -> StreamStats:
+        """Stream goals computed cycle by cycle by ``source``; return what happened.
+
+        The safe start moves from the present pose to ``first``; then every cycle's goal is
+        ``source(u)`` with ``u`` [s] the time since the safe start ended (the cycle's
+        scheduled time), until ``u`` passes ``duration`` (``math.inf``: until a stop).
+        :meth:`run` streams a trajectory this way; a live synthesizer gives its own source.
+
+        Args:
+            first: the first goal [rad], shape (J,) (the source's goal at ``u = 0``).
+            source: ``u -> goal`` [rad], shape (J,), columns in the group's order; called
+                once per cycle, so it must be quick (it runs inside the cycle's deadline).
+            duration: the source's duration [s] after the safe start.
+
+        Returns / Raises: as :meth:`run`.
+        """
+        q0 = np.asarray(first, dtype=float).reshape(-1)
+        if q0.shape != (len(self.group),) or not np.all(np.isfinite(q0)):
+            raise SafetyError(f"first goal: expected {len(self.group)} finite angles, got "
+                              f"{q0.tolist()}")
+        if not duration >= 0:
+            raise SafetyError(f"stream duration {duration} s must be >= 0")
         cfg, bus, guard = self.config, self.bus, self.guard
         stats = StreamStats(rate_hz_target=cfg.rate_hz)
         bus.configure(self.group, guard, return_delay=cfg.return_delay_us // 2)
-        first = bus.read_present_positions(retries=max(2, bus.retries))
-        stats.read_mode = "fast_sync_read" if first.fast else "sync_read"
-        bus.raise_for_alerts(first)
-        hold = guard.reset(first.ticks)
+        first_read = bus.read_present_positions(retries=max(2, bus.retries))
+        stats.read_mode = "fast_sync_read" if first_read.fast else "sync_read"
+        bus.raise_for_alerts(first_read)
+        hold = guard.reset(first_read.ticks)
         bus.write_goal_positions(hold)
         bus.set_watchdog(0)
         bus.set_watchdog(cfg.watchdog_20ms)
@@ -265,19 +297,16 @@ class Streamer:
             self._torque_off_quietly()
             raise
         start_q = self.group.ticks_to_rad(hold)
-        delta = np.abs(np.clip(qq[0], self.group.min_rad, self.group.max_rad) - start_q)
+        delta = np.abs(np.clip(q0, self.group.min_rad, self.group.max_rad) - start_q)
         speed = cfg.start_speed_fraction * self.group.max_velocity_rad_s
         t_start = max(cfg.min_start_s, float(np.max(1.875 * delta / speed)))
         stats.start_duration_s = t_start
-        span = float(tt[-1] - tt[0])
-        t_list = tt.tolist()
-        total = t_start + cfg.loops * span
+        total = t_start + duration
 
         def plan(tau: float) -> NDArray[np.float64]:
             if tau < t_start:
-                return start_q + (qq[0] - start_q) * minimum_jerk(tau / t_start)
-            u = (tau - t_start) % span if tau < total else span
-            return self._interp(t_list, qq, t_list[0] + u)
+                return start_q + (q0 - start_q) * minimum_jerk(tau / t_start)
+            return np.asarray(source(min(tau, total) - t_start), dtype=np.float64)
 
         last_goal = hold
         with self._signals():
