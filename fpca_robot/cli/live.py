@@ -1,0 +1,216 @@
+"""``fpca-robot live``: steer a robot motion model's coefficients while the robot walks.
+
+Each control cycle's goal is the model's synthesis at the gait phase from the current
+coefficients (:mod:`fpca_robot.live`); commands from ``--commands FILE`` and from standard
+input (``T_S coef=a1,a2,...``, ``T_S clip=NAME``, ``T_S stop``) set new targets, each
+made feasible by the limit QP and reached by a quintic blend within one gait cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from fpca_robot.cli.common import baud_rate, parse_floats, warnings_as_lines
+
+__all__ = ["register", "run_live_command"]
+
+_EPILOG = """\
+examples:
+  fpca-robot live out/robot_model.npz --robot op3 --mock --duration 20
+  fpca-robot live robot_walk.npz --robot op3 --mock --commands steer.txt --stats-json s.json
+  fpca-robot live robot_walk.npz --robot op3 --twin --duration 60 --clock emulated
+  fpca-robot live robot_walk.npz --robot op3 --port /dev/ttyUSB0
+
+Commands, one a line (from --commands FILE, and typed on standard input):
+  2.5 coef=0.1,-0.05     at walk time 2.5 s, blend to these coefficients
+  6 clip=walk_001        blend to a training clip's coefficients
+  20 stop                ramp to a hold and stop
+On standard input the time may be left out (the command applies at once). Walk time
+starts when the safe start (a minimum-jerk move from the present pose) ends. A bad
+command is refused with a line on standard error and the robot goes on. Exit status:
+0 after --duration or a stop command, 2 bad input or a fault, 130 interrupted.
+"""
+
+_EXIT = {"completed": 0, "duration": 0, "stop_command": 0, "interrupted": 130,
+         "terminated": 130}
+
+
+def _say(text: str) -> None:
+    print(f"fpca-robot live: {text}", file=sys.stderr, flush=True)
+
+
+def _servos(robot: Any, emulated: bool, twin: bool) -> tuple[Any, Any]:
+    """The emulated bus (plain servos or the twin), standing; and the twin or ``None``."""
+    import numpy as np
+
+    from hw.emulator import VirtualBus
+    from hw.units import ServoGroup
+
+    specs = robot.servo_specs()
+    if twin:
+        from fpca_robot.twin.servo_twin import ServoTwin
+
+        t = ServoTwin(robot.joint_names, [s.servo_id for s in specs],
+                      offset_rad=[s.offset_rad for s in specs],
+                      direction=[s.direction for s in specs],
+                      servo_model=[s.model for s in specs], scene=robot.scene_path,
+                      initial_q=robot.standing_q(), realtime=not emulated,
+                      baud=int(robot.bus.baudrate), wire_model=True)
+        return t.bus, t
+    group = ServoGroup(specs)
+    standing = group.rad_to_ticks(np.clip(robot.standing_q(), group.min_rad, group.max_rad))
+    vbus = VirtualBus(baud=int(robot.bus.baudrate), wire_model=True,
+                      clock=None if emulated else time.monotonic)
+    for spec, ticks in zip(specs, standing.tolist(), strict=True):
+        vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
+                       return_delay_time=0)
+    return vbus, None
+
+
+def _synth(args: argparse.Namespace, robot: Any, model: Any) -> Any:
+    from fpca_robot.errors import ConfigError
+    from fpca_robot.live.synth import LiveSynth
+
+    unknown = [n for n in model.joint_names if n not in robot.joint_names]
+    if unknown:
+        raise ConfigError(f"{args.model}: joints {', '.join(unknown)} are not in robot config "
+                          f"{robot.source or args.robot}")
+    idx = [robot.index(n) for n in model.joint_names]
+    lo, hi = robot.position_limits()
+    return LiveSynth(model, lo[idx], hi[idx], robot.velocity_limits()[idx],
+                     cycle_s=args.cycle_s, blend_cycles=args.blend_cycles,
+                     initial=None if args.coef is None else parse_floats(args.coef, "--coef"))
+
+
+def run_live_command(args: argparse.Namespace) -> int:
+    """Run a live session."""
+    from fpca_robot.errors import ConfigError
+    from fpca_robot.fileio import atomic_write
+    from fpca_robot.live.commands import read_commands
+    from fpca_robot.live.session import prepare_commands, read_stream, run_live
+    from fpca_robot.model.robot_model import RobotMotionModel
+    from fpca_robot.robot import load_robot
+    from hw.bus import DynamixelBus
+    from hw.ports import EmulatedPortHandler
+    from hw.streamer import StreamConfig, Streamer
+    from hw.units import ServoGroup
+
+    emulated = args.clock == "emulated"
+    if emulated and args.port:
+        raise ConfigError("--clock emulated needs the emulated servos (--mock or --twin)")
+    if emulated and args.duration is None:
+        raise ConfigError("--clock emulated needs --duration (nothing else ends the session)")
+    robot = load_robot(args.robot, require_mjcf=bool(args.twin))
+    model = RobotMotionModel.load(str(args.model))
+    synth = _synth(args, robot, model)
+    bad: list[tuple[str, str]] = []
+    commands = read_commands(args.commands, bad) if args.commands else []
+    for text, message in bad:
+        synth.refuse(None, text, message, "file")
+        _say(f"refused: {message}; the robot goes on")
+    prepare_commands(synth, commands, "file", _say)
+    specs = {s.name: s for s in robot.servo_specs()}
+    group = ServoGroup(specs[n] for n in model.joint_names)
+    rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
+    baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
+    config = StreamConfig(rate_hz=rate, on_stop="hold",
+                          return_delay_us=int(robot.bus.return_delay_us))
+    twin = None
+    if args.port:
+        port: Any = args.port
+        timing: dict[str, Any] = {}
+    else:
+        vbus, twin = _servos(robot, emulated, bool(args.twin))
+        port = EmulatedPortHandler(vbus, "twin" if twin else "mock")
+        timing = {"clock": vbus.now, "sleep": vbus.advance} if emulated else {}
+    if not args.no_stdin:
+        read_stream(synth, sys.stdin, "stdin", _say)
+    where = args.port or ("the servo twin" if twin else "the emulator")
+    with warnings_as_lines("live"):
+        if twin is not None:
+            twin.__enter__()
+        try:
+            bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
+            _say(f"{len(group)} joints at {rate:g} Hz on {where}, cycle {synth.cycle_s:.3g} s, "
+                 f"blend {synth.blend_s:.3g} s; commands on standard input; Ctrl-C stops "
+                 "safely")
+            try:
+                streamer = Streamer(bus, group, config=config, **timing)
+                report = run_live(streamer, synth, args.duration)
+                if str(report["final_torque"]).startswith("on"):
+                    bus.torque_off_on_close = False
+            finally:
+                bus.close()
+        finally:
+            if twin is not None:
+                twin.__exit__(None, None, None)
+    report.update(model=str(args.model), port=args.port or ("twin" if twin else "mock"),
+                  clock=args.clock, baud=baud, joints=list(group.names))
+    if twin is not None:
+        from fpca_robot.demo.stream import _twin_figures
+
+        report["twin"] = _twin_figures(twin)
+    if args.stats_json:
+        with atomic_write(args.stats_json) as fh:
+            json.dump(report, fh, indent=2, allow_nan=False, default=str)
+            fh.write("\n")
+    if args.json:
+        print(json.dumps(report, indent=2, default=str))
+    else:
+        applied = sum(1 for c in report["commands"] if not c["refused"])
+        print(f"{report['stopped_reason']}: {report['cycles']} cycles at "
+              f"{report['rate_hz_achieved']:.2f} Hz (target {rate:g}), jitter p99 "
+              f"{report['period_jitter_us_p99']:.0f} us, {report['overruns']} overruns, "
+              f"compute p50/p99 {report['compute_us_p50']:.0f}/{report['compute_us_p99']:.0f} "
+              f"us, {applied} commands applied, {len(report['commands']) - applied} refused, "
+              f"{report['limit_violations_sent']} limit violations sent; torque "
+              f"{report['final_torque']}")
+    code = _EXIT.get(str(report["stopped_reason"]), 2)
+    if code == 2:
+        _say(f"error: stopped ({report['stopped_reason']}): {report['stop_detail']}")
+    return code
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``live`` subcommand."""
+    p = subparsers.add_parser(
+        "live", help="steer the eigen-motions while the robot walks",
+        description="Stream a robot motion model (robot-fit on balanced, periodic gait "
+        "cycles) live: each control cycle's goal is synthesized at the gait phase from "
+        "the current coefficients; commands change them while the robot walks, blended "
+        "within one gait cycle, inside the limits.",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("model", type=Path, help="robot motion model (.npz from robot-fit)")
+    p.add_argument("--robot", required=True, metavar="CONFIG",
+                   help="robot TOML (e.g. configs/op3.toml) or a name such as op3")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial device, e.g. /dev/ttyUSB0")
+    where.add_argument("--mock", action="store_true", help="emulated servos in this process")
+    where.add_argument("--twin", action="store_true",
+                       help="the servo twin: emulated servos moving the MuJoCo robot")
+    p.add_argument("--commands", type=Path, metavar="FILE", help="a command script")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="walk for S seconds after the safe start (default: until a stop)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="control rate [Hz] (default: the config's, 125 for the OP3)")
+    p.add_argument("--baud", type=baud_rate, default=None, help="line rate [bit/s]")
+    p.add_argument("--coef", default=None, metavar="A1,A2,...",
+                   help="starting coefficients (default: the mean motion)")
+    p.add_argument("--cycle-s", type=float, default=None, metavar="S",
+                   help="gait cycle [s] (default: the model's mean clip duration)")
+    p.add_argument("--blend-cycles", type=float, default=0.75, metavar="F",
+                   help="blend time as a fraction of the gait cycle, in (0, 1] "
+                   "(default: %(default)s)")
+    p.add_argument("--clock", choices=("wall", "emulated"), default="wall",
+                   help="emulated servos on the emulator's own clock run as fast as the "
+                   "machine can (needs --duration) (default: %(default)s)")
+    p.add_argument("--no-stdin", action="store_true",
+                   help="do not read commands from standard input")
+    p.add_argument("--stats-json", type=Path, metavar="FILE", help="write the statistics")
+    p.add_argument("--json", action="store_true", help="print the statistics as JSON")
+    p.set_defaults(func=run_live_command)
