@@ -4,17 +4,20 @@
 
 1. ``data``: the built-in gait family (:func:`fpca_robot.demo.family.generate_family`);
 2. ``fit``: the functional-PCA model, written as ``model.npz``;
-3. ``plots``: ``spectrum.png``, ``eigenfunctions.png``, ``coefficient_plane.png``;
-4. ``synthesize``: a walk-to-jog transition (the coefficients move from a walk clip's to a
+3. ``robot_model``: a robot model for ``fpca-robot live``, fitted on balanced, closed
+   robot gait cycles of built-in walks (:mod:`fpca_robot.demo.robot_model`), written as
+   ``robot_model.npz``;
+4. ``plots``: ``spectrum.png``, ``eigenfunctions.png``, ``coefficient_plane.png``;
+5. ``synthesize``: a walk-to-jog transition (the coefficients move from a walk clip's to a
    jog clip's over N cycles) and a stair step by key pose (``alpha = pinv(Delta) p`` with
    ``p`` an upstairs clip's pose at the left foot's mid-stance), written as BVH;
-5. ``retarget``: both onto the robot, slowed uniformly where the velocity and torque
+6. ``retarget``: both onto the robot, slowed uniformly where the velocity and torque
    limits need it, written as trajectory ``.npz`` files;
-6. ``validate``: every check of :func:`fpca_robot.validation.validate.validate_trajectory`, written
+7. ``validate``: every check of :func:`fpca_robot.validation.validate.validate_trajectory`, written
    as ``report.json``;
-7. ``video``: a kinematic replay of each trajectory as ``.mp4`` (where offscreen rendering
+8. ``video``: a kinematic replay of each trajectory as ``.mp4`` (where offscreen rendering
    works; otherwise the summary says why not);
-8. ``stream``: each trajectory at the config's rate (125 Hz on the OP3) through the real
+9. ``stream``: each trajectory at the config's rate (125 Hz on the OP3) through the real
    ``dynamixel_sdk`` into the servo twin (emulated servos moving the MuJoCo robot), with
    a safe start and stop; written as ``stats.json``.
 
@@ -81,6 +84,17 @@ def step_fit(state: DemoState) -> None:
                              "n_components", "reference_clip")}
     state.summary["model"]["energy_kept"] = info["cumulative_energy"][info["n_components"] - 1]
     state.summary["model"]["energy"] = info["energy"][:5]
+
+
+def step_robot_model(state: DemoState) -> None:
+    """Fit the robot model for live use on balanced built-in walks; write ``robot_model.npz``."""
+    from fpca_robot.demo.robot_model import fit_live_model
+
+    model, summary = fit_live_model(state.robot, seed=state.options.seed)
+    path = state.path("robot_model.npz")
+    model.save(str(path))
+    state.wrote("robot_model", path)
+    state.summary["robot_model"] = summary
 
 
 def step_plots(state: DemoState) -> None:
@@ -239,6 +253,7 @@ def step_stream(state: DemoState) -> None:
 STEPS: tuple[Step, ...] = (
     Step("data", "generating the gait family", step_data),
     Step("fit", "fitting the FPCA model", step_fit),
+    Step("robot_model", "fitting the robot model for live use", step_robot_model),
     Step("plots", "drawing the figures", step_plots),
     Step("synthesize", "synthesizing walk-to-jog and stair step", step_synthesize),
     Step("retarget", "retargeting to the robot", step_retarget),

@@ -60,6 +60,11 @@ def check_file(out: Path, rel: str) -> None:
     assert path.is_file(), rel
     if rel == "model.npz":
         assert MotionModel.load(str(path)).n_components >= 2
+    elif rel == "robot_model.npz":
+        from fpca_robot.model.robot_model import RobotMotionModel
+
+        robot_model = RobotMotionModel.load(str(path))
+        assert robot_model.periodic and robot_model.n_components >= 2
     elif rel.endswith(".npz"):
         traj = load_trajectory(path)
         assert traj.n_frames > 10 and traj.root_pos is not None
@@ -78,9 +83,9 @@ def check_file(out: Path, rel: str) -> None:
 def test_every_listed_file_exists_and_is_valid(demo: tuple[Path, dict[str, Any]]) -> None:
     out, summary = demo
     files = summary["files"]
-    expected = {"model", "spectrum", "eigenfunctions", "coefficient_plane", "walk_to_jog_bvh",
-                "stair_step_bvh", "walk_to_jog_trajectory", "stair_step_trajectory", "report",
-                "stats", "summary"}
+    expected = {"model", "robot_model", "spectrum", "eigenfunctions", "coefficient_plane",
+                "walk_to_jog_bvh", "stair_step_bvh", "walk_to_jog_trajectory",
+                "stair_step_trajectory", "report", "stats", "summary"}
     assert set(files) == expected
     for rel in files.values():
         check_file(out, rel)
