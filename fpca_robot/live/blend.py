@@ -56,8 +56,13 @@ class Blend:
         return pos, vel, acc
 
     def alpha(self, t: float) -> FloatArray:
-        """Coefficients at ``t`` [s], shape (m,)."""
-        return self.state(t)[0]
+        """Coefficients at ``t`` [s], shape (m,) (the value of :meth:`state`, cheaper)."""
+        if t >= self.end_s or self._duration <= 0.0:
+            return self.target
+        x = max(t - self._t0, 0.0)
+        c = self._poly
+        out: FloatArray = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))))
+        return out
 
     def start(self, t: float, target: ArrayLike, duration: float) -> None:
         """Ramp from the state at ``t`` to ``target`` (at rest) over ``duration`` [s].

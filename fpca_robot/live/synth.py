@@ -92,6 +92,7 @@ class Prepared:
         alpha: the feasible coefficients, shape (m,) (empty for ``stop``).
         changed: the limits moved the request.
         solve_us: time of the limit QP [us].
+        received_s: ``time.monotonic()`` when the command was received.
     """
 
     command: Command
@@ -100,6 +101,7 @@ class Prepared:
     alpha: FloatArray
     changed: bool
     solve_us: float
+    received_s: float = 0.0
 
 
 class LiveSynth:
@@ -181,9 +183,10 @@ class LiveSynth:
             CommandError: an unknown clip, too many or bad coefficients, or none inside
                 the limits (the message says which).
         """
+        received = time.monotonic()
         empty = np.zeros(0)
         if cmd.kind == "stop":
-            return Prepared(cmd, source, empty, empty, False, 0.0)
+            return Prepared(cmd, source, empty, empty, False, 0.0, received)
         model = self.model
         if cmd.kind == "clip":
             if cmd.clip not in model.clip_names:
@@ -201,7 +204,7 @@ class LiveSynth:
         except SynthesisError as exc:
             raise CommandError(f"{cmd.text!r}: {exc}") from None
         return Prepared(cmd, source, requested, alpha, changed,
-                        (time.perf_counter() - t0) * 1e6)
+                        (time.perf_counter() - t0) * 1e6, received)
 
     def schedule(self, prepared: Prepared) -> None:
         """Queue a prepared command (thread-safe; applied at its time or at once)."""
@@ -220,6 +223,8 @@ class LiveSynth:
         entry: dict[str, Any] = {"t_s": cmd.t_s if cmd.t_s is not None else u,
                                  "text": cmd.text, "source": p.source, "applied_t_s": u,
                                  "refused": False, "reason": ""}
+        if cmd.t_s is None:  # applied at once: from its arrival to the first goal it moves
+            entry["latency_ms"] = (time.monotonic() - p.received_s) * 1e3
         if cmd.kind == "stop":
             entry.update(coef="stop", coef_applied=None, reached_t_s=u)
             self.records.append(entry)
