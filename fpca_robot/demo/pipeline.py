@@ -89,8 +89,13 @@ def step_fit(state: DemoState) -> None:
 def step_robot_model(state: DemoState) -> None:
     """Fit the robot model for live use on balanced built-in walks; write ``robot_model.npz``."""
     from fpca_robot.demo.robot_model import fit_live_model
+    from fpca_robot.errors import FitError
 
-    model, summary = fit_live_model(state.robot, seed=state.options.seed)
+    try:
+        model, summary = fit_live_model(state.robot, seed=state.options.seed)
+    except FitError as exc:
+        state.skipped["robot_model"] = str(exc)
+        return
     path = state.path("robot_model.npz")
     model.save(str(path))
     state.wrote("robot_model", path)
