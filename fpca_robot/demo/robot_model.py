@@ -6,8 +6,10 @@ footsteps, ZMP preview CoM, the cycle repeated between a still start and stop). 
 steady cycle is cut from the middle of each balanced walk: its period is the lag, near
 the planned cycle time, at which the walk best repeats itself (least squares over the
 walk's middle), and it starts where the walk repeats itself best (away from the first
-and last cycles), so the cut cycle closes on itself; the servo goals (``q + goal_offset``,
-the compliance feed-forward included) of that cycle are the clip. A
+and last cycles), so the cut cycle closes on itself; the first clip's cycle starts
+nearest the standing pose (in double support) and the others are rolled to the same gait
+phase; the servo goals (``q + goal_offset``, the compliance feed-forward included) of
+that cycle are the clip. A
 :class:`~fpca_robot.model.robot_model.RobotMotionModel` (Fourier basis) is fitted on the
 clips; a coefficient vector then maps linearly to a joint cycle the robot can walk.
 ``fpca-robot live`` streams it. A walk the balance planner refuses is left out (the
@@ -30,7 +32,7 @@ from fpca_robot.model.robot_model import RobotMotionModel
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 
-__all__ = ["CLIPS", "closed_cycle", "fit_live_model"]
+__all__ = ["CLIPS", "align_phase", "closed_cycle", "fit_live_model"]
 
 FloatArray = NDArray[np.float64]
 
@@ -39,14 +41,17 @@ CLIPS = (("shuffle", 0), ("shuffle", 1), ("walk", 0))
 balanced walk takes seconds to plan)."""
 
 
-def closed_cycle(traj: Trajectory, cycles: int, settle_s: float) -> tuple[FloatArray, float,
-                                                                           float]:
+def closed_cycle(traj: Trajectory, cycles: int, settle_s: float,
+                 rest: FloatArray | None = None) -> tuple[FloatArray, float, float]:
     """One steady cycle of a repeated balanced walk.
 
     Args:
         traj: the balanced walk (``cycles`` cycles between ``settle_s`` still ends).
         cycles: cycles in the walk.
         settle_s: the still time at each end [s].
+        rest: a pose [rad], shape (J,): among the starts where the walk repeats itself
+            (within twice the best closure), the one nearest it (the standing pose: the
+            cycle then starts in double support, where a safe start can reach it).
 
     Returns:
         ``(goals (T, J) [rad], period [s], closure [rad])``: the middle cycle's servo goals
@@ -68,13 +73,33 @@ def closed_cycle(traj: Trajectory, cycles: int, settle_s: float) -> tuple[FloatA
     last = max(int((traj.duration - settle_s - guess) * fps) - lag, first + 1)
     starts = np.arange(first, min(last, goal.shape[0] - lag - 1))
     gaps = np.abs(goal[starts + lag] - goal[starts]).max(axis=1)
-    start = int(starts[int(np.argmin(gaps))])
-    closure = float(gaps.min())
+    best = int(np.argmin(gaps))
+    if rest is not None:
+        ok = np.flatnonzero(gaps <= 2.0 * gaps[best] + 1e-3)
+        near = np.abs(goal[starts[ok]] - rest).max(axis=1)
+        best = int(ok[int(np.argmin(near))])
+    start = int(starts[best])
+    closure = float(gaps[best])
     return goal[start:start + lag].copy(), lag / fps, closure
 
 
 _CACHE: dict[tuple[str, str, tuple[tuple[str, int], ...], int],
              tuple[RobotMotionModel, dict[str, Any]]] = {}
+
+
+def align_phase(cycle: FloatArray, reference: FloatArray, samples: int = 100) -> FloatArray:
+    """``cycle`` (T, J) rolled to the start that best matches ``reference`` (T', J).
+
+    Both are closed cycles; they are compared on ``samples`` normalised times (least
+    squares), so cycles of different lengths start at the same gait phase.
+    """
+    from fpca_robot.fda.resample import resample
+
+    ref = resample(reference, samples, periodic=True)
+    errs = [float(np.sum((resample(np.roll(cycle, -k, axis=0), samples, periodic=True)
+                          - ref) ** 2)) for k in range(cycle.shape[0])]
+    out: FloatArray = np.roll(cycle, -int(np.argmin(errs)), axis=0)
+    return out
 
 
 def fit_live_model(robot: RobotConfig, clips: tuple[tuple[str, int], ...] = CLIPS, *,
@@ -117,8 +142,9 @@ def _fit_live_model(robot: RobotConfig, clips: tuple[tuple[str, int], ...], seed
         except RetargetError as exc:
             summary["left_out"][name] = str(exc)
             continue
-        q, period, closure = closed_cycle(result.trajectory, cfg.cycles, cfg.settle_s)
-        goals.append(q)
+        q, period, closure = closed_cycle(result.trajectory, cfg.cycles, cfg.settle_s,
+                                         robot.standing_q())
+        goals.append(q if not goals else align_phase(q, goals[0]))
         durations.append(q.shape[0] / result.trajectory.fps)
         names.append(name)
         summary["clips"][name] = {"period_s": period, "closure_rad": closure,
