@@ -130,6 +130,12 @@ def run_live_command(args: argparse.Namespace) -> int:
         timing = {"clock": vbus.now, "sleep": vbus.advance} if emulated else {}
     if not args.no_stdin:
         read_stream(synth, sys.stdin, "stdin", _say)
+    page = None
+    if args.web:
+        from fpca_robot.live.web import ControlPage
+
+        page = ControlPage(synth, args.host, args.web_port).start()
+        _say(f"control page at {page.url}")
     where = args.port or ("the servo twin" if twin else "the emulator")
     with warnings_as_lines("live"):
         if twin is not None:
@@ -149,6 +155,8 @@ def run_live_command(args: argparse.Namespace) -> int:
         finally:
             if twin is not None:
                 twin.__exit__(None, None, None)
+            if page is not None:
+                page.close()
     report.update(model=str(args.model), port=args.port or ("twin" if twin else "mock"),
                   clock=args.clock, baud=baud, joints=list(group.names))
     if twin is not None:
@@ -209,6 +217,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--clock", choices=("wall", "emulated"), default="wall",
                    help="emulated servos on the emulator's own clock run as fast as the "
                    "machine can (needs --duration) (default: %(default)s)")
+    p.add_argument("--web", action="store_true",
+                   help="serve a control page (sliders per coefficient, clips, stop, rate and "
+                   "limit margin)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address of the control page (default: %(default)s, the loopback)")
+    p.add_argument("--web-port", type=int, default=8765, metavar="N",
+                   help="port of the control page (0: any free one) (default: %(default)s)")
     p.add_argument("--no-stdin", action="store_true",
                    help="do not read commands from standard input")
     p.add_argument("--stats-json", type=Path, metavar="FILE", help="write the statistics")

@@ -132,7 +132,9 @@ def _fit_live_model(robot: RobotConfig, clips: tuple[tuple[str, int], ...], seed
     cfg = balance_config(robot)
     if cfg.cycles < 4:
         cfg = replace(cfg, cycles=4)  # a steady cycle between the first and the last
-    goals, durations, names = [], [], []
+    goals: list[FloatArray] = []
+    durations: list[float] = []
+    names: list[str] = []
     summary: dict[str, Any] = {"clips": {}, "left_out": {}}
     for family, index in clips:
         name = f"{family}_{index:03d}"

@@ -157,6 +157,8 @@ class LiveSynth:
         self.compute_s: list[float] = []
         self.compute_wall_s: list[float] = []
         self.min_margin_rad = np.inf
+        self.last_margin_rad = 0.0
+        self.cycle_starts: list[float] = []
         self.outside_limits = 0
         self.last_u = 0.0
         self.stopped = False
@@ -271,6 +273,8 @@ class LiveSynth:
         if margin < 0.0:
             self.outside_limits += 1
         self.min_margin_rad = min(self.min_margin_rad, margin)
+        self.last_margin_rad = margin
+        self.cycle_starts.append(time.monotonic())
         self.last_u = u
         self.compute_s.append(time.thread_time() - c0)
         self.compute_wall_s.append(time.perf_counter() - t0)
