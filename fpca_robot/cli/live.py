@@ -143,7 +143,8 @@ def run_live_command(args: argparse.Namespace) -> int:
         try:
             bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
             _say(f"{len(group)} joints at {rate:g} Hz on {where}, cycle {synth.cycle_s:.3g} s, "
-                 f"blend {synth.blend_s:.3g} s; commands on standard input; Ctrl-C stops "
+                 f"blend {synth.blend_s:.3g} s; "
+                 f"{'' if args.no_stdin else 'commands on standard input; '}Ctrl-C stops "
                  "safely")
             try:
                 streamer = Streamer(bus, group, config=config, **timing)
