@@ -36,9 +36,11 @@ __all__ = ["CLIPS", "align_phase", "closed_cycle", "fit_live_model"]
 
 FloatArray = NDArray[np.float64]
 
-CLIPS = (("shuffle", 0), ("shuffle", 1), ("walk", 0))
-"""Built-in clips (family, index) the demo's robot model is fitted on (a few: each
-balanced walk takes seconds to plan)."""
+CLIPS = (("shuffle", 0), ("walk", 0), ("shuffle", 1), ("walk", 1), ("walk", 2),
+         ("shuffle", 2))
+"""Built-in clips (family, index) tried, in order, for the demo's robot model."""
+WANTED = 3
+"""Balanced walks the model is fitted on (a few: each takes seconds to plan)."""
 
 
 def closed_cycle(traj: Trajectory, cycles: int, settle_s: float,
@@ -106,6 +108,8 @@ def fit_live_model(robot: RobotConfig, clips: tuple[tuple[str, int], ...] = CLIP
                    seed: int = 0) -> tuple[RobotMotionModel, dict[str, Any]]:
     """Balanced cycles of the built-in walks and the robot model fitted on them.
 
+    The clips are tried in order until :data:`WANTED` walks are balanced.
+
     The result is kept for the process, per robot config file, clips and seed (the
     balanced walks take seconds; the demo run twice in one process plans them once).
 
@@ -137,6 +141,8 @@ def _fit_live_model(robot: RobotConfig, clips: tuple[tuple[str, int], ...], seed
     names: list[str] = []
     summary: dict[str, Any] = {"clips": {}, "left_out": {}}
     for family, index in clips:
+        if len(goals) >= WANTED:
+            break
         name = f"{family}_{index:03d}"
         motion = generate_clip(family, seed=seed, clip_index=index, n_cycles=1, fps=30.0)
         try:

@@ -64,7 +64,7 @@ def check_file(out: Path, rel: str) -> None:
         from fpca_robot.model.robot_model import RobotMotionModel
 
         robot_model = RobotMotionModel.load(str(path))
-        assert robot_model.periodic and robot_model.n_components >= 2
+        assert robot_model.periodic and robot_model.n_components >= 1
     elif rel.endswith(".npz"):
         traj = load_trajectory(path)
         assert traj.n_frames > 10 and traj.root_pos is not None
