@@ -39,6 +39,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mock_bus",
     "scan",
     "play",
+    "live",
 )
 
 _EPILOG = """\
