@@ -1,0 +1,131 @@
+"""What a stream is told and what it reports: settings, statistics, the stop reasons.
+
+:class:`StreamConfig` holds a stream's settings (checked on construction),
+:class:`StreamStats` what it did (its :meth:`~StreamStats.to_dict` gives the
+``--stats-json`` keys), and :func:`minimum_jerk` the profile of the safe start. The
+streaming loop itself is :class:`hw.streamer.Streamer`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hw.errors import SafetyError
+
+__all__ = ["StreamConfig", "StreamStats", "minimum_jerk"]
+
+
+def minimum_jerk(u: float) -> float:
+    """Minimum-jerk profile s(u) = 10u^3 - 15u^4 + 6u^5 for u in [0, 1] (clipped)."""
+    u = min(1.0, max(0.0, u))
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Settings of a stream.
+
+    Attributes:
+        rate_hz: control rate [Hz] (OP3 runs 125 Hz).
+        loops: times the trajectory is played.
+        start_speed_fraction: peak speed of the safe start, as a fraction of each joint's
+            speed limit.
+        min_start_s: shortest safe start [s].
+        stop_ramp_s: time to ramp the goals' velocity to zero on a stop [s].
+        on_stop: after completion or Ctrl-C / SIGTERM, ``"hold"`` (keep torque on the last
+            pose) or ``"torque_off"``; after a fault torque always goes off.
+        max_read_failures: consecutive failed reads that stop the stream.
+        max_tracking_error_rad: present-vs-goal error that stops the stream [rad].
+        watchdog_20ms: Bus Watchdog time, x 20 ms (servos stop if the bus is silent longer).
+        read_retries: extra attempts of a failed read within one cycle.
+        warn_every_s: least time between two warnings about late cycles [s].
+        return_delay_us: Return Delay Time the servos are configured with [us], even,
+            0-508 (factory 500; 0 for streaming).
+    """
+
+    rate_hz: float = 125.0
+    loops: int = 1
+    start_speed_fraction: float = 0.5
+    min_start_s: float = 0.5
+    stop_ramp_s: float = 0.25
+    on_stop: str = "hold"
+    max_read_failures: int = 5
+    max_tracking_error_rad: float = 0.5
+    watchdog_20ms: int = 10
+    read_retries: int = 0
+    warn_every_s: float = 5.0
+    return_delay_us: int = 0
+
+    def __post_init__(self) -> None:
+        checks = [
+            (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 2000.0,
+             f"rate_hz {self.rate_hz} must be in [1, 2000] Hz"),
+            (self.loops >= 1, f"loops {self.loops} must be at least 1"),
+            (0.0 < self.start_speed_fraction <= 1.0,
+             f"start_speed_fraction {self.start_speed_fraction} must be in (0, 1]"),
+            (self.on_stop in ("hold", "torque_off"),
+             f"on_stop {self.on_stop!r} must be 'hold' or 'torque_off'"),
+            (self.max_read_failures >= 1,
+             f"max_read_failures {self.max_read_failures} must be at least 1"),
+            (1 <= self.watchdog_20ms <= 127, f"watchdog_20ms {self.watchdog_20ms} must be in "
+             "[1, 127]"),
+            (self.max_tracking_error_rad > 0, "max_tracking_error_rad must be positive"),
+            (0 <= self.return_delay_us <= 508 and self.return_delay_us % 2 == 0,
+             f"return_delay_us {self.return_delay_us} must be even, in [0, 508] us"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise SafetyError(f"stream settings: {message}")
+
+
+@dataclass
+class StreamStats:
+    """What a stream did; :meth:`to_dict` gives the ``--stats-json`` keys."""
+
+    rate_hz_target: float
+    cycles: int = 0
+    rate_hz_achieved: float = 0.0
+    period_jitter_us_p50: float = 0.0
+    period_jitter_us_p99: float = 0.0
+    period_jitter_us_max: float = 0.0
+    lateness_us_max: float = 0.0
+    overruns: int = 0
+    skipped_cycles: int = 0
+    bus_time_us_mean: float = 0.0
+    bus_time_us_max: float = 0.0
+    read_failures: int = 0
+    limit_violations_sent: int = 0
+    max_goal_step_ticks: int = 0
+    limited_nonfinite: int = 0
+    limited_position: int = 0
+    limited_step: int = 0
+    start_duration_s: float = 0.0
+    read_mode: str = ""
+    stopped_reason: str = ""
+    stop_detail: str = ""
+    final_torque: str = ""
+    imu_reads: int = 0
+    imu_failures: int = 0
+    starts: list[float] = field(default_factory=list, repr=False)
+    bus_times: list[float] = field(default_factory=list, repr=False)
+
+    def finish(self, period: float) -> None:
+        """Compute the summary figures from the recorded cycle start times."""
+        starts = np.asarray(self.starts)
+        if starts.size >= 2:
+            self.rate_hz_achieved = float((starts.size - 1) / (starts[-1] - starts[0]))
+            jitter = np.abs(np.diff(starts) - period) * 1e6
+            self.period_jitter_us_p50 = float(np.percentile(jitter, 50))
+            self.period_jitter_us_p99 = float(np.percentile(jitter, 99))
+            self.period_jitter_us_max = float(jitter.max())
+        if self.bus_times:
+            self.bus_time_us_mean = float(np.mean(self.bus_times) * 1e6)
+            self.bus_time_us_max = float(np.max(self.bus_times) * 1e6)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Summary as plain JSON-ready values (without the per-cycle records)."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("starts", "bus_times")}
