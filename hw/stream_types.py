@@ -10,13 +10,65 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any
 
 import numpy as np
 
 from hw.errors import SafetyError
 
-__all__ = ["StreamConfig", "StreamStats", "minimum_jerk"]
+__all__ = ["StopReason", "StreamConfig", "StreamStats", "TorqueState", "minimum_jerk"]
+
+
+class _Named(str, Enum):
+    """A str-valued enum that prints, formats and serialises as its value."""
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+
+class StopReason(_Named):
+    """Why a stream stopped (``stopped_reason`` in the statistics; the values are the JSON's).
+
+    ``COMPLETED``, ``INTERRUPTED`` (Ctrl-C) and ``TERMINATED`` (SIGTERM) are clean stops, after
+    which the configured ``on_stop`` applies; after every other (a fault) torque goes off.
+    """
+
+    COMPLETED = "completed"
+    INTERRUPTED = "interrupted"
+    TERMINATED = "terminated"
+    HARDWARE_ERROR = "hardware_error"
+    READ_FAILURES = "read_failures"
+    PORT_LOST = "port_lost"
+    TRACKING_ERROR = "tracking_error"
+    SAFETY = "safety"
+
+    @property
+    def clean(self) -> bool:
+        """Whether this is a clean stop (completion or a request), not a fault."""
+        return self in (StopReason.COMPLETED, StopReason.INTERRUPTED, StopReason.TERMINATED)
+
+    @property
+    def interruption(self) -> bool:
+        """Whether a signal (Ctrl-C or SIGTERM) stopped the stream."""
+        return self in (StopReason.INTERRUPTED, StopReason.TERMINATED)
+
+
+class TorqueState(_Named):
+    """The servos' torque after a stream (``final_torque``; the values are the JSON's)."""
+
+    OFF = "off"
+    HOLDING = "on (holding)"
+    UNKNOWN_PORT_LOST = "unknown (port lost; the bus watchdog stops the servos)"
+    UNKNOWN = "unknown (the bus watchdog stops the servos)"
+
+    @property
+    def on(self) -> bool:
+        """Whether torque was left on (the servos hold the last pose)."""
+        return self is TorqueState.HOLDING
 
 
 def minimum_jerk(u: float) -> float:
@@ -105,9 +157,9 @@ class StreamStats:
     limited_step: int = 0
     start_duration_s: float = 0.0
     read_mode: str = ""
-    stopped_reason: str = ""
+    stopped_reason: StopReason | None = None
     stop_detail: str = ""
-    final_torque: str = ""
+    final_torque: TorqueState | None = None
     imu_reads: int = 0
     imu_failures: int = 0
     starts: list[float] = field(default_factory=list, repr=False)
@@ -128,4 +180,7 @@ class StreamStats:
 
     def to_dict(self) -> dict[str, Any]:
         """Summary as plain JSON-ready values (without the per-cycle records)."""
-        return {k: v for k, v in self.__dict__.items() if k not in ("starts", "bus_times")}
+        out = {k: v for k, v in self.__dict__.items() if k not in ("starts", "bus_times")}
+        for key in ("stopped_reason", "final_torque"):
+            out[key] = "" if out[key] is None else str(out[key].value)
+        return out

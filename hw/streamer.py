@@ -28,19 +28,17 @@ from hw.bus import DynamixelBus
 from hw.errors import BusError, BusTimeoutError, PortError, SafetyError, ServoHardwareError
 from hw.imu import ImuReader, ImuSample
 from hw.safety import SafetyGuard
-from hw.stream_types import StreamConfig, StreamStats, minimum_jerk
+from hw.stream_types import StopReason, StreamConfig, StreamStats, TorqueState, minimum_jerk
 from hw.units import ServoGroup, rad_per_tick
 
-__all__ = ["StreamConfig", "StreamStats", "Streamer", "minimum_jerk"]
+__all__ = ["StopReason", "StreamConfig", "StreamStats", "Streamer", "TorqueState", "minimum_jerk"]
 
 _log = logging.getLogger(__name__)
-# Stops after which the configured on_stop applies; after a fault, torque always goes off.
-_CLEAN = ("completed", "interrupted", "terminated")
 
 
 class _StopError(Exception):
-    def __init__(self, reason: str, detail: str = ""):
-        super().__init__(detail or reason)
+    def __init__(self, reason: StopReason, detail: str = ""):
+        super().__init__(detail or reason.value)
         self.reason = reason
         self.detail = detail
 
@@ -76,13 +74,17 @@ class Streamer:
         self.handle_signals = handle_signals
         self.imu = imu
         self.last_imu: ImuSample | None = None
-        self._stop_request: str | None = None
+        self._stop_request: StopReason | None = None
         self._last_warn = -math.inf
         self._last_step = np.zeros(len(group), dtype=np.int64)
 
-    def request_stop(self, reason: str = "interrupted") -> None:
-        """Ask the loop to stop safely at the next cycle."""
-        self._stop_request = reason
+    def request_stop(self, reason: StopReason | str = StopReason.INTERRUPTED) -> None:
+        """Ask the loop to stop safely at the next cycle (``reason``: a :class:`StopReason`).
+
+        Raises:
+            ValueError: ``reason`` is not a stop reason.
+        """
+        self._stop_request = StopReason(reason)
 
     @contextmanager
     def _signals(self) -> Iterator[None]:
@@ -91,7 +93,8 @@ class Streamer:
             return
 
         def handler(signum: int, frame: FrameType | None) -> None:
-            self.request_stop("interrupted" if signum == signal.SIGINT else "terminated")
+            self.request_stop(StopReason.INTERRUPTED if signum == signal.SIGINT
+                              else StopReason.TERMINATED)
 
         old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
@@ -170,12 +173,12 @@ class Streamer:
         with self._signals():
             try:
                 last_goal = self._loop(plan, total, hold, stats)
-                stats.stopped_reason = "completed"
+                stats.stopped_reason = StopReason.COMPLETED
             except _StopError as stop:
                 stats.stopped_reason, stats.stop_detail = stop.reason, stop.detail
                 last_goal = guard.last_sent if guard.last_sent is not None else hold
             except KeyboardInterrupt:
-                stats.stopped_reason = "interrupted"
+                stats.stopped_reason = StopReason.INTERRUPTED
                 last_goal = guard.last_sent if guard.last_sent is not None else hold
             except BaseException:
                 self._torque_off_quietly()
@@ -246,7 +249,7 @@ class Streamer:
                 if int(err_ticks.max()) > track_ticks:
                     err = err_ticks * rad_per_tick()
                     j = int(np.argmax(err))
-                    raise _StopError("tracking_error",
+                    raise _StopError(StopReason.TRACKING_ERROR,
                                 f"{group.label(j)}: tracking error {err[j]:.3f} rad exceeds "
                                 f"{cfg.max_tracking_error_rad} rad")
                 if self.imu is not None:
@@ -255,14 +258,14 @@ class Streamer:
                 stats.read_failures += 1
                 failures += 1
                 if failures >= cfg.max_read_failures:
-                    raise _StopError("read_failures", f"{failures} reads in a row failed: "
+                    raise _StopError(StopReason.READ_FAILURES, f"{failures} reads in a row failed: "
                                      f"{exc}{self._silent_servos()}") from exc
             except ServoHardwareError as exc:
-                raise _StopError("hardware_error", str(exc)) from exc
+                raise _StopError(StopReason.HARDWARE_ERROR, str(exc)) from exc
             except PortError as exc:
-                raise _StopError("port_lost", str(exc)) from exc
+                raise _StopError(StopReason.PORT_LOST, str(exc)) from exc
             except SafetyError as exc:
-                raise _StopError("safety", str(exc)) from exc
+                raise _StopError(StopReason.SAFETY, str(exc)) from exc
             finally:
                 stats.bus_times.append(self.clock() - b0)
                 stats.cycles = len(stats.starts)
@@ -304,13 +307,13 @@ class Streamer:
     def _safe_stop(self, stats: StreamStats, last_goal: NDArray[np.int64]) -> None:
         """Ramp the goals' velocity to zero, then hold or switch torque off."""
         bus, guard, cfg = self.bus, self.guard, self.config
-        if stats.stopped_reason == "port_lost":
-            stats.final_torque = "unknown (port lost; the bus watchdog stops the servos)"
+        if stats.stopped_reason is StopReason.PORT_LOST:
+            stats.final_torque = TorqueState.UNKNOWN_PORT_LOST
             return
         # A completed trajectory ends on its last frame; anything else ramps down from the
         # goals' last velocity.
         velocity = self._last_step.astype(float)
-        if stats.stopped_reason == "completed":
+        if stats.stopped_reason is StopReason.COMPLETED:
             velocity[:] = 0.0
         n = max(1, math.ceil(cfg.stop_ramp_s * cfg.rate_hz))
         current = last_goal.astype(float)
@@ -323,17 +326,18 @@ class Streamer:
                            stats)
                 due += self.period
                 self._wait(due)
-            if cfg.on_stop == "torque_off" or stats.stopped_reason not in _CLEAN:
+            if cfg.on_stop == "torque_off" or stats.stopped_reason is None or \
+                    not stats.stopped_reason.clean:
                 bus.torque_off_broadcast()
-                stats.final_torque = "off"
+                stats.final_torque = TorqueState.OFF
             else:
                 bus.set_watchdog(0)
-                stats.final_torque = "on (holding)"
+                stats.final_torque = TorqueState.HOLDING
         except BusError as exc:
             stats.stop_detail = (stats.stop_detail + "; " if stats.stop_detail else "") + (
                 f"during the stop: {exc}")
             try:
                 bus.torque_off_broadcast()
-                stats.final_torque = "off"
+                stats.final_torque = TorqueState.OFF
             except BusError:
-                stats.final_torque = "unknown (the bus watchdog stops the servos)"
+                stats.final_torque = TorqueState.UNKNOWN

@@ -13,8 +13,11 @@ from types import FrameType
 from typing import Any
 
 from fpca_robot.cli.common import int_at_least
+from hw.stream_types import StopReason
 
 __all__ = ["format_summary", "register", "run_demo_command"]
+
+_INTERRUPTIONS = tuple(r.value for r in StopReason if r.interruption)
 
 _EPILOG = """\
 steps: generate the built-in gait family (shuffle, walk, jog, upstairs, downstairs) ->
@@ -230,8 +233,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
         done = exc.summary
         stream = done.get("stream", {})
         torque = [f"{n}: torque {r['final_torque']}" for n, r in stream.items()
-                  if isinstance(r, dict) and r.get("stopped_reason") in
-                  ("interrupted", "terminated")]
+                  if isinstance(r, dict) and r.get("stopped_reason") in _INTERRUPTIONS]
         print(f"fpca-robot demo: interrupted during '{done.get('interrupted_in', '?')}'"
               + (f" ({'; '.join(torque)})" if torque else "")
               + f"; complete files in {options.out_dir}/: "

@@ -36,9 +36,6 @@ after a fault (hardware error, lost servo, tracking error) torque goes off. Exit
 0 completed, 2 bad input or a fault, 130 interrupted.
 """
 
-_EXIT = {"completed": 0, "interrupted": 130, "terminated": 130}
-
-
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
     """The robot, the servo group, and the trajectory's times and columns in group order."""
     from fpca_robot.robot import load_robot
@@ -91,7 +88,7 @@ def run_play(args: argparse.Namespace) -> int:
     """Stream a trajectory to the robot's servos."""
     from fpca_robot.fileio import atomic_write
     from hw.bus import DynamixelBus
-    from hw.streamer import StreamConfig, Streamer
+    from hw.streamer import StopReason, StreamConfig, Streamer
 
     robot, group, t, q = _stream_inputs(args)
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
@@ -107,7 +104,7 @@ def run_play(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         try:
             stats = Streamer(bus, group, config=config, on_cycle=on_cycle).run(t, q)
-            if stats.final_torque.startswith("on"):
+            if stats.final_torque is not None and stats.final_torque.on:
                 bus.torque_off_on_close = False
         finally:
             close_bar()
@@ -128,7 +125,9 @@ def run_play(args: argparse.Namespace) -> int:
               f"{stats.overruns} overruns, {stats.read_failures} read failures, "
               f"{stats.limit_violations_sent} limit violations sent; torque "
               f"{stats.final_torque}")
-    code = _EXIT.get(stats.stopped_reason, 2)
+    reason = stats.stopped_reason
+    code = 0 if reason is StopReason.COMPLETED else (
+        130 if reason is not None and reason.interruption else 2)
     if code == 2:
         print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
               file=sys.stderr)

@@ -152,7 +152,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         try:
             stats = Streamer(bus, group, config=config, on_cycle=on_cycle,
                              **timing).run(traj.t, q)
-            if stats.final_torque.startswith("on"):
+            if stats.final_torque is not None and stats.final_torque.on:
                 bus.torque_off_on_close = False
             after = _servos_after(bus, group.ids)
         finally:
@@ -170,6 +170,8 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
 
 def stream_all(state: DemoState) -> None:
     """Stream every trajectory, write ``stats.json``; re-raise an interruption after it."""
+    from hw.stream_types import StopReason
+
     opts = state.options
     try:
         import fpca_robot.twin.servo_twin  # noqa: F401
@@ -186,7 +188,7 @@ def stream_all(state: DemoState) -> None:
         harness = "physics_upright" in validation.get(name, {}).get("hard_failures", [])
         report = stream_one(state, name, traj, use_twin, harness)
         streams[name] = report
-        if report["stopped_reason"] in ("interrupted", "terminated"):
+        if StopReason(report["stopped_reason"]).interruption:
             interrupted = report["stopped_reason"]
             break
     data = {"target": "twin" if use_twin else "emulator", "clock": opts.stream_clock,

@@ -6,6 +6,7 @@ written: none outside the joint's limits, no step above its velocity limit.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -18,7 +19,14 @@ from hw.bus import DynamixelBus
 from hw.emulator import VirtualBus
 from hw.errors import SafetyError
 from hw.ports import EmulatedPortHandler
-from hw.streamer import StreamConfig, Streamer, StreamStats, minimum_jerk
+from hw.streamer import (
+    StopReason,
+    StreamConfig,
+    Streamer,
+    StreamStats,
+    TorqueState,
+    minimum_jerk,
+)
 from hw.units import ServoGroup, ServoSpec
 
 V_MAX = 3.854
@@ -81,14 +89,14 @@ def test_a_completed_stream_keeps_rate_and_limits(
     initial = _present(vbus)
     t, q = _trajectory()
     stats = _run(vbus, t, q, loops=loops)
-    assert stats.stopped_reason == "completed", stats.stop_detail
+    assert stats.stopped_reason is StopReason.COMPLETED, stats.stop_detail
     expected = math.floor((stats.start_duration_s + loops * 1.5) / PERIOD + 1e-6) + 1
     assert stats.cycles == expected
     assert stats.rate_hz_achieved == pytest.approx(125.0, rel=1e-6)
     assert stats.overruns == 0 and stats.read_failures == 0
     assert stats.limit_violations_sent == 0 and stats.limited_position == 0
     assert 0 < stats.max_goal_step_ticks <= max(GROUP.max_step_ticks(PERIOD))
-    assert stats.final_torque == "on (holding)" and stats.read_mode == "fast_sync_read"
+    assert stats.final_torque is TorqueState.HOLDING and stats.read_mode == "fast_sync_read"
     assert all(vbus.servo(i).torque for i in GROUP.ids)
     assert all(vbus.servo(i).get("bus_watchdog") == 0 for i in GROUP.ids)
     assert all(vbus.servo(i).get("return_delay_time") == 0 for i in GROUP.ids)
@@ -105,7 +113,7 @@ def test_safe_start_is_minimum_jerk_and_speed_capped() -> None:
     initial = _present(vbus)
     t, q = _trajectory()
     stats = _run(vbus, t, q, start_speed_fraction=0.5)
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     delta = abs(q[0, 0] - GROUP.ticks_to_rad(np.array([1348, 0, 0, 0, 0]))[0])
     assert stats.start_duration_s == pytest.approx(1.875 * delta / (0.5 * V_MAX))
     assert stats.limited_step == 0
@@ -123,7 +131,7 @@ def test_frames_beyond_limits_are_clamped_and_counted() -> None:
     q[:, 2] = 0.6 + 0.3 * np.sin(np.linspace(0, 6, t.size))  # r_knee max is 0.314
     q[40:60, 4] = 5.0  # head_pan jumps far beyond its limit and speed
     stats = _run(vbus, t, q)
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     assert stats.limited_position > 0 and stats.limited_step > 0
     assert stats.limit_violations_sent == 0
     _assert_goal_record_safe(vbus, initial)
@@ -134,7 +142,7 @@ def test_lost_replies_are_counted_and_ridden_over() -> None:
     vbus.faults.drop_probability = 0.02
     initial = _present(vbus)
     stats = _run(vbus, *_trajectory(), max_read_failures=10)
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     assert stats.read_failures > 0
     _assert_goal_record_safe(vbus, initial)
 
@@ -148,11 +156,11 @@ def test_a_servo_that_disappears_stops_the_stream_and_torque_goes_off() -> None:
             vbus.faults.missing_ids.add(13)
 
     stats = _run(vbus, *_trajectory(), on_cycle=unplug, max_read_failures=4)
-    assert stats.stopped_reason == "read_failures"
+    assert stats.stopped_reason is StopReason.READ_FAILURES
     assert "4 reads in a row failed" in stats.stop_detail
     assert "servo ids 13 do not answer" in stats.stop_detail
     assert stats.read_failures == 4 and stats.cycles == 104
-    assert stats.final_torque == "off"
+    assert stats.final_torque is TorqueState.OFF
     assert not any(vbus.servo(i).torque for i in GROUP.ids if i != 13)
     _assert_goal_record_safe(vbus, initial)
 
@@ -166,9 +174,9 @@ def test_an_overload_shutdown_stops_the_stream_naming_the_servo() -> None:
             vbus.servo(14).inject_overload()
 
     stats = _run(vbus, *_trajectory(), on_cycle=overload)
-    assert stats.stopped_reason == "hardware_error"
+    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
     assert "servo id 14 (l_knee)" in stats.stop_detail and "overload" in stats.stop_detail
-    assert stats.final_torque == "off"
+    assert stats.final_torque is TorqueState.OFF
     assert not any(vbus.servo(i).torque for i in GROUP.ids)
     _assert_goal_record_safe(vbus, initial)
 
@@ -182,8 +190,8 @@ def test_a_vanished_port_leaves_the_servos_to_their_watchdog() -> None:
             vbus.faults.vanished = True
 
     stats = _run(vbus, *_trajectory(), on_cycle=unplug, watchdog_20ms=5)
-    assert stats.stopped_reason == "port_lost" and "vanished" in stats.stop_detail
-    assert "watchdog" in stats.final_torque
+    assert stats.stopped_reason is StopReason.PORT_LOST and "vanished" in stats.stop_detail
+    assert stats.final_torque is TorqueState.UNKNOWN_PORT_LOST
     vbus.advance(0.2)
     before = _present(vbus)
     vbus.advance(0.5)
@@ -192,9 +200,9 @@ def test_a_vanished_port_leaves_the_servos_to_their_watchdog() -> None:
     _assert_goal_record_safe(vbus, initial)
 
 
-@pytest.mark.parametrize("signum, reason", [(signal.SIGINT, "interrupted"),
-                                            (signal.SIGTERM, "terminated")])
-def test_ctrl_c_and_sigterm_ramp_to_a_hold(signum: int, reason: str) -> None:
+@pytest.mark.parametrize("signum, reason", [(signal.SIGINT, StopReason.INTERRUPTED),
+                                            (signal.SIGTERM, StopReason.TERMINATED)])
+def test_ctrl_c_and_sigterm_ramp_to_a_hold(signum: int, reason: StopReason) -> None:
     vbus = _virtual()
     initial = _present(vbus)
 
@@ -203,8 +211,8 @@ def test_ctrl_c_and_sigterm_ramp_to_a_hold(signum: int, reason: str) -> None:
             os.kill(os.getpid(), signum)
 
     stats = _run(vbus, *_trajectory(), on_cycle=interrupt)
-    assert stats.stopped_reason == reason and stats.cycles == 110
-    assert stats.final_torque == "on (holding)"
+    assert stats.stopped_reason is reason and stats.cycles == 110
+    assert stats.final_torque is TorqueState.HOLDING
     assert all(vbus.servo(i).torque for i in GROUP.ids)
     goals = np.array([g for _, g in vbus.goal_history(11)])
     ramp = np.abs(np.diff(goals[-31:]))
@@ -226,7 +234,7 @@ def test_keyboard_interrupt_without_handlers_still_stops_safely() -> None:
                             clock=vbus.now, sleep=vbus.advance, on_cycle=interrupt,
                             handle_signals=False)
         stats = streamer.run(*_trajectory())
-    assert stats.stopped_reason == "interrupted" and stats.final_torque == "off"
+    assert stats.stopped_reason is StopReason.INTERRUPTED and stats.final_torque is TorqueState.OFF
     assert not any(vbus.servo(i).torque for i in GROUP.ids)
     _assert_goal_record_safe(vbus, initial)
 
@@ -240,9 +248,9 @@ def test_tracking_error_stops_the_stream() -> None:
             vbus.servo(12).set("torque_enable", 0)  # the joint no longer follows
 
     stats = _run(vbus, *_trajectory(), on_cycle=jam, max_tracking_error_rad=0.2)
-    assert stats.stopped_reason == "tracking_error"
+    assert stats.stopped_reason is StopReason.TRACKING_ERROR
     assert "joint l_hip_pitch (id 12): tracking error" in stats.stop_detail
-    assert stats.final_torque == "off"
+    assert stats.final_torque is TorqueState.OFF
     _assert_goal_record_safe(vbus, initial)
 
 
@@ -253,7 +261,7 @@ def test_absolute_deadlines_do_not_drift() -> None:
         vbus.advance(dt + 0.0013)  # every wake-up 1.3 ms late
 
     stats = _run(vbus, *_trajectory(), sleep=late_sleep)
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     # A relative sleep would run at 1 / 9.3 ms = 107.5 Hz; absolute deadlines keep 125 Hz.
     assert stats.rate_hz_achieved == pytest.approx(125.0, rel=1e-3)
     assert stats.period_jitter_us_p50 < 1.0
@@ -270,7 +278,7 @@ def test_a_stall_counts_an_overrun_and_skips_missed_deadlines() -> None:
             vbus.advance(0.050)
 
     stats = _run(vbus, *_trajectory(), on_cycle=stall)
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     assert stats.overruns == 1 and stats.skipped_cycles == 5
     assert stats.period_jitter_us_max > 40_000
     assert stats.limit_violations_sent == 0
@@ -325,7 +333,7 @@ def test_bus_time_per_cycle_is_the_wire_time_on_the_emulated_clock() -> None:
     for spec in GROUP.specs:
         vbus.add_servo(spec.servo_id, return_delay_time=0)
     stats = _run(vbus, *_trajectory(duration=0.5))
-    assert stats.stopped_reason == "completed"
+    assert stats.stopped_reason is StopReason.COMPLETED
     n = len(GROUP)
     wire_bytes = (14 + 5 * n) + (14 + n) + (11 + 8 * n - 3)  # sync write, fast read, reply
     assert stats.bus_time_us_mean == pytest.approx(wire_bytes * 10 / 2e6 * 1e6, rel=0.05)
@@ -343,10 +351,11 @@ def test_a_stalled_servo_overheats_and_the_stream_stops_naming_it() -> None:
             vbus.servo(13).stall()
 
     stats = _run(vbus, *_trajectory(3.0), on_cycle=stall, max_tracking_error_rad=3.0)
-    assert stats.stopped_reason == "hardware_error"
+    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
     assert "servo id 13 (r_knee)" in stats.stop_detail
     assert "0x04 (overheating)" in stats.stop_detail and "torque is off" in stats.stop_detail
-    assert stats.final_torque == "off" and vbus.servo(13).get("hardware_error_status") == 0x04
+    assert stats.final_torque is TorqueState.OFF
+    assert vbus.servo(13).get("hardware_error_status") == 0x04
     assert vbus.servo(13).get("present_temperature") >= 80
     assert not any(vbus.servo(i).torque for i in GROUP.ids)
     _assert_goal_record_safe(vbus, initial)
@@ -362,7 +371,31 @@ def test_a_voltage_limit_error_stops_the_stream_though_the_servo_keeps_torque() 
             vbus.servo(12).set_input_voltage(9.0)  # below Min Voltage Limit 9.5 V
 
     stats = _run(vbus, *_trajectory(), on_cycle=brown_out)
-    assert stats.stopped_reason == "hardware_error"
+    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
     assert "servo id 12 (l_hip_pitch)" in stats.stop_detail
     assert "input voltage" in stats.stop_detail and "keeps its torque" in stats.stop_detail
-    assert stats.final_torque == "off" and not vbus.servo(12).torque
+    assert stats.final_torque is TorqueState.OFF and not vbus.servo(12).torque
+
+
+def test_stop_reasons_and_torque_states_keep_their_json_values() -> None:
+    """The enums are str-valued: the stats JSON, f-strings and comparisons see the values."""
+    stats = StreamStats(rate_hz_target=125.0, stopped_reason=StopReason.HARDWARE_ERROR,
+                        final_torque=TorqueState.OFF)
+    report = json.loads(json.dumps(stats.to_dict()))
+    assert report["stopped_reason"] == "hardware_error" and report["final_torque"] == "off"
+    assert type(stats.to_dict()["stopped_reason"]) is str
+    assert f"{StopReason.PORT_LOST}: torque {TorqueState.HOLDING}" == \
+        "port_lost: torque on (holding)"
+    assert StreamStats(rate_hz_target=1.0).to_dict()["stopped_reason"] == ""
+    assert [r.value for r in StopReason if r.clean] == ["completed", "interrupted", "terminated"]
+    assert TorqueState.HOLDING.on and not TorqueState.UNKNOWN.on
+    assert StopReason("terminated").interruption and not StopReason.SAFETY.interruption
+
+
+def test_request_stop_takes_only_stop_reasons() -> None:
+    with DynamixelBus(EmulatedPortHandler(_virtual()), torque_off_on_close=False) as bus:
+        streamer = Streamer(bus, GROUP, handle_signals=False)
+        streamer.request_stop("terminated")
+        assert streamer._stop_request is StopReason.TERMINATED
+        with pytest.raises(ValueError):
+            streamer.request_stop("tired")
