@@ -80,13 +80,15 @@ class ThermalModel:
 
     Attributes:
         temperature_c: the present temperature [C].
+        time_constant_s: the time constant of the rise [s] (the model's; a test may
+            shorten it to see a stall overheat in seconds).
     """
 
     def __init__(self, spec: ModelSpec):
         self.idle_c = spec.idle_temperature_c
         self.temperature_c = self.idle_c
         self._rise_per_a2 = spec.thermal_resistance_c_w * spec.winding_resistance_ohm
-        self._tau = spec.thermal_time_constant_s
+        self.time_constant_s = spec.thermal_time_constant_s
 
     def steady_c(self, current_a: float) -> float:
         """Temperature [C] a constant current [A] would settle at."""
@@ -99,7 +101,7 @@ class ThermalModel:
         target = self.steady_c(current_a)
         if self.temperature_c != target:
             self.temperature_c = target + (self.temperature_c - target) * math.exp(
-                -dt / self._tau)
+                -dt / self.time_constant_s)
 
     def time_to_reach(self, limit_c: float, current_a: float) -> float:
         """Seconds at ``current_a`` until the temperature exceeds ``limit_c`` (inf: never)."""
@@ -110,4 +112,4 @@ class ThermalModel:
         if target <= limit_c:
             return math.inf
         # T(t) = target + (T0 - target) exp(-t/tau) crosses limit_c (just above it).
-        return self._tau * math.log((target - temp) / (target - limit_c)) + 1e-9
+        return self.time_constant_s * math.log((target - temp) / (target - limit_c)) + 1e-9

@@ -15,6 +15,7 @@ import time
 from collections.abc import Iterator
 from types import FrameType
 
+from fpca_robot.cli.mock_faults import add_fault_options
 from fpca_robot.errors import ConfigError
 
 __all__ = ["parse_ids", "register", "run"]
@@ -22,7 +23,8 @@ __all__ = ["parse_ids", "register", "run"]
 _EPILOG = """\
 examples:
   fpca-robot mock-bus --robot configs/op3.toml      20 XM430-W350 with the OP3's IDs
-  fpca-robot mock-bus --ids 1-4,7 --model XL430-W250 --baud 1000000 --wire-model
+  fpca-robot mock-bus --ids 1-4,7 --model XL430-W250 --baud 1000000 --no-wire-model
+  fpca-robot mock-bus --robot op3 --stall 13 --thermal-tau 0.5   servo 13 stalled, overheats
   fpca-robot mock-bus --robot configs/op3.toml --twin   servos that move the simulated robot
 
 then, in another shell:
@@ -94,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     """Serve the emulated bus (or, with ``--twin``, the servo twin) until SIGINT or SIGTERM."""
     if args.twin:
         return _run_twin(args)
+    from fpca_robot.cli.mock_faults import apply_faults
     from hw.emulator import VirtualBus
     from hw.ports import PtyBridge
 
@@ -101,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     bus = VirtualBus(baud=baud, wire_model=args.wire_model, clock=time.monotonic)
     for servo_id, model in servos:
         bus.add_servo(servo_id, model)
+    apply_faults(bus, args)
     bridge = PtyBridge(bus)
     with _stop_on_signal() as stop:
         try:
@@ -120,6 +124,10 @@ def _run_twin(args: argparse.Namespace) -> int:
     """Serve the servo twin (the servos bound to the simulated robot) until a signal."""
     if args.robot is None:
         raise ConfigError("--twin needs --robot CONFIG (the joints, servo IDs and MJCF to bind)")
+    if args.stall:
+        raise ConfigError("--stall is for plain emulated servos; the twin's joints are "
+                          "stopped by the simulation")
+    from fpca_robot.cli.mock_faults import apply_faults
     from fpca_robot.robot import load_robot
     from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
 
@@ -127,6 +135,7 @@ def _run_twin(args: argparse.Namespace) -> int:
     baud = robot.bus.baudrate if args.baud is None else args.baud
 
     def _ready(path: str, twin: ServoTwin) -> None:
+        apply_faults(twin.bus, args)
         print(path, flush=True)
         print(f"mock-bus: servo twin of {robot.name}, {robot.n_joints} servos at {baud} bit/s "
               f"on {path}, physics in real time; Ctrl-C to stop", file=sys.stderr, flush=True)
@@ -163,11 +172,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--baud", type=int, default=None,
                         help="line rate [bit/s] the servos listen at (default: the robot's, "
                         "else 2000000)")
-    parser.add_argument("--wire-model", action="store_true",
+    parser.add_argument("--wire-model", action=argparse.BooleanOptionalAction, default=True,
                         help="delay replies by their wire time at the baud rate and the "
-                        "servos' Return Delay Time")
+                        "servos' Return Delay Time, as on a real bus (default: on; "
+                        "--no-wire-model answers at once, for speed)")
     parser.add_argument("--twin", action="store_true",
                         help="bind the servos to the robot's simulated twin (MuJoCo, real "
                         "time): goals move the simulated joints; present position, velocity "
                         "and current come from the physics; needs --robot")
+    add_fault_options(parser)
     parser.set_defaults(func=run)

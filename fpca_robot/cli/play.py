@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from fpca_robot.cli.common import baud_rate, int_at_least, warnings_as_lines
-from fpca_robot.errors import TrajectoryFileError
+from fpca_robot.cli.mock_faults import add_fault_options
+from fpca_robot.errors import ConfigError, TrajectoryFileError
 
 __all__ = ["register", "run_play"]
 
@@ -34,6 +35,12 @@ speed limit per cycle, and a final guard refuses anything else. Ctrl-C or SIGTER
 to a hold (--on-stop hold, the default) or switches torque off (--on-stop torque_off);
 after a fault (hardware error, lost servo, tracking error) torque goes off. Exit status:
 0 completed, 2 bad input or a fault, 130 interrupted.
+
+fault injection on the emulator (--mock only):
+  fpca-robot play hold.npz --robot op3 --mock --mock-stall 13 --mock-thermal-tau 0.5
+    servo 13 is stalled where it stands; pressing toward its goals it heats until its
+    Overheating shutdown, and the stream stops (hardware_error, naming servo 13 and
+    "overheating") with torque off.
 """
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
@@ -56,8 +63,12 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.n
     return robot, group, traj.t, traj.q[:, columns]
 
 
-def _mock_port(robot: Any, baud: int) -> Any:
-    """An in-process emulator of the robot's servos, standing, on the real clock."""
+def _mock_port(robot: Any, baud: int, args: argparse.Namespace) -> Any:
+    """An in-process emulator of the robot's servos, standing, on the real clock.
+
+    The fault options (``--mock-stall``, ``--mock-thermal-tau``) are applied to it.
+    """
+    from fpca_robot.cli.mock_faults import apply_faults
     from hw.emulator import VirtualBus
     from hw.ports import EmulatedPortHandler
     from hw.units import ServoGroup
@@ -69,6 +80,7 @@ def _mock_port(robot: Any, baud: int) -> Any:
     for spec, ticks in zip(everyone.specs, standing.tolist(), strict=True):
         vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
                        return_delay_time=0)
+    apply_faults(vbus, args, "--mock-stall")
     return EmulatedPortHandler(vbus, "mock")
 
 
@@ -95,7 +107,9 @@ def run_play(args: argparse.Namespace) -> int:
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
                           return_delay_us=int(robot.bus.return_delay_us))
-    port = _mock_port(robot, baud) if args.mock else args.port
+    if not args.mock and (args.stall or args.thermal_tau is not None):
+        raise ConfigError("--mock-stall and --mock-thermal-tau need --mock")
+    port = _mock_port(robot, baud, args) if args.mock else args.port
     on_cycle, close_bar = _progress(rate)
     with warnings_as_lines("play"):
         bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
@@ -167,4 +181,5 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                       help="write the timing statistics as JSON")
     play.add_argument("--json", action="store_true",
                       help="print the statistics as JSON instead of a summary line")
+    add_fault_options(play, "mock-")
     play.set_defaults(func=run_play)

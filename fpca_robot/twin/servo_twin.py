@@ -11,9 +11,11 @@ robot:
   next write (goals are read from the servos' memory at each physics step);
 - Torque Enable 0 (written, after a Shutdown, or any non-position operating mode) sets the
   actuator's gains to 0: the joint is limp; with torque on, the stiffness is the MJCF's kp
-  scaled by Position P Gain (84) over its factory value. Profile Velocity / Acceleration,
-  Drive Mode and Goal Current are not applied (goals are steps, as with the streamer's
-  zero profiles); velocity, current and PWM modes are not modelled (limp);
+  scaled by Position P Gain (84) over its factory value. Homing Offset (20) and Drive Mode
+  reverse (bit 0) apply both ways (see :mod:`~fpca_robot.twin.shaft`); Profile Velocity /
+  Acceleration, the other Drive Mode bits and Goal Current are not applied (goals are
+  steps, as with the streamer's zero profiles); velocity, current and PWM modes are not
+  modelled (limp);
 - present position, velocity and current come back from the simulation; the current is
   the actuator force over the torque constant, stall torque over stall current of the
   servo model (XM430-W350: 4.1 N m / 2.3 A = 1.78 N m/A);
@@ -79,7 +81,8 @@ class ServoTwin:
         initial_q: start pose [rad], shape (J,); the robot starts at rest, upright, its
             soles on the floor.
         realtime: real-time mode (bus on ``time.monotonic``) instead of lockstep.
-        baud: line rate [bit/s]; wire_model: model wire time (see ``VirtualBus``).
+        baud: line rate [bit/s]; wire_model: model wire time and Return Delay Time (see
+            ``VirtualBus``; on by default, as on a real bus; off for speed).
         harness: weld the torso to a fixed stand at the start pose, raised by
             ``harness_lift_m`` (a robot on a test stand; it cannot fall).
         harness_lift_m: stand height above the standing pose [m].
@@ -110,7 +113,7 @@ class ServoTwin:
                  offset_rad: ArrayLike | None = None, direction: ArrayLike | None = None,
                  servo_model: str | Sequence[str] = "XM430-W350",
                  scene: str | Path | None = None, initial_q: ArrayLike | None = None,
-                 realtime: bool = False, baud: int = 2_000_000, wire_model: bool = False,
+                 realtime: bool = False, baud: int = 2_000_000, wire_model: bool = True,
                  harness: bool = False, harness_lift_m: float = 0.0,
                  overload_fraction: float = 0.95, overload_s: float = 2.0,
                  record_every_s: float | None = 0.01,
@@ -169,12 +172,14 @@ class ServoTwin:
         self.bus.sync()
         self._t0 = self.start_time = self.bus.now()
         self._time_slip = 0.0
+        self._shafts: list[TwinShaft] = []
         for j, servo in enumerate(self.servos):
             servo.shaft = TwinShaft(servo.spec, servo.mem, self, j,
                                     offset_rad=self.offset_rad[j],
                                     direction=int(self.direction[j]),
                                     torque_constant_nm_a=float(self.torque_constant_nm_a[j]),
                                     t0=self._t0)
+            self._shafts.append(servo.shaft)
             servo.shaft.publish()
         self._record()
         self._thread: threading.Thread | None = None
@@ -198,7 +203,7 @@ class ServoTwin:
         for j, servo in enumerate(self.servos):
             mem = servo.mem
             a = self._act[j]
-            ticks = int.from_bytes(mem[116:120], "little", signed=True)
+            ticks = self._shafts[j].goal_actual()  # through Homing Offset and reverse mode
             d.ctrl[a] = self.direction[j] * ((ticks - 2048) * (2 * math.pi / 4096)
                                              - self.offset_rad[j])
             on = mem[64] == 1 and mem[11] in _POSITION_MODES
@@ -368,7 +373,7 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
                offset_rad: ArrayLike | None = None, direction: ArrayLike | None = None,
                servo_model: str | Sequence[str] = "XM430-W350",
                scene: str | Path | None = None, initial_q: ArrayLike | None = None,
-               baud: int = 2_000_000, wire_model: bool = False, harness: bool = False,
+               baud: int = 2_000_000, wire_model: bool = True, harness: bool = False,
                on_ready: Callable[[str, ServoTwin], None] | None = None,
                stop: threading.Event | None = None, poll_s: float = 0.2) -> ServoTwin:
     """Serve a real-time servo twin on a pseudo-terminal until ``stop`` is set.

@@ -4,15 +4,23 @@
 :class:`~hw.servo_emulator.ServoEmulator` (the servo's ``shaft`` attribute, the seam the
 emulator calls on every time step): instead of integrating a profile, :meth:`TwinShaft.move`
 asks the twin to run the physics up to the servo's time, and :meth:`TwinShaft.publish`
-writes the present-value registers from the simulated joint:
+writes the present-value registers from the simulated joint. The joint sets the servo's
+*actual* (physical) position ``a = 2048 + (direction * q + offset_rad) * 4096 / (2 pi)``
+[ticks]; the registers see it through the servo's own frame (:mod:`hw.servo_frame`:
+Homing Offset(20) and Drive Mode reverse, bit 0), as the e-manual states ("Present Position
+= Actual Position + Homing Offset"; reverse inverts position, velocity and current):
 
-- Present Position (132) [ticks] = ``2048 + (direction * q + offset_rad) * 4096 / (2 pi)``;
-- Present Velocity (128) [0.229 rpm] from ``direction * qdot``;
-- Present Current (126) [2.69 mA] = ``direction * actuator force / torque constant``,
+- Present Position (132) [ticks] = ``r * a + homing_offset`` (``r`` = -1 in reverse mode);
+- Present Velocity (128) [0.229 rpm] from ``r * direction * qdot``;
+- Present Current (126) [2.69 mA] = ``r * direction * actuator force / torque constant``,
   clamped to Current Limit (38);
 - Present PWM (124) [885 = 100 %], an estimate: current over stall current plus speed over
   no-load speed;
-- Moving (122), Moving Status (123) and Position Trajectory (140) as the firmware sets them.
+- Moving (122), Position Trajectory (140) and Moving Status (123) with the firmware's bits:
+  0 in position, 1 profile ongoing, 3 following error (the actuator at its current limit
+  short of the goal), 4-5 the profile type, always a step here (goals are steps).
+
+Goal Position is read back through the same frame (:meth:`TwinShaft.goal_actual`).
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hw.control_table import ModelSpec
+from hw.servo_frame import frame_of
 from hw.servo_motion import ShaftModel
 
 __all__ = ["JointState", "TwinRecorder", "TwinShaft"]
@@ -73,11 +82,21 @@ class TwinShaft(ShaftModel):
         self._center = spec.ticks_per_rev // 2
         self._current_limit_item = "current_limit" in spec.table
 
-    @property
-    def pos(self) -> float:
-        """Position of the simulated joint [ticks] (unrounded)."""
+    def actual(self) -> float:
+        """The physical shaft of the simulated joint [ticks] (unrounded, no register frame)."""
         q = self.twin.joint_state(self.index)[0]
         return self._center + (self.direction * q + self.offset_rad) * self._ticks_per_rad
+
+    def goal_actual(self) -> float:
+        """Goal Position (116) as a physical shaft position [ticks] (through the frame)."""
+        sign, offset = frame_of(self.mem)
+        return sign * (_I32.unpack_from(self.mem, 116)[0] - offset)
+
+    @property
+    def pos(self) -> float:
+        """Present Position of the simulated joint [ticks] (unrounded, register frame)."""
+        sign, offset = frame_of(self.mem)
+        return sign * self.actual() + offset
 
     @pos.setter
     def pos(self, value: float) -> None:
@@ -85,8 +104,9 @@ class TwinShaft(ShaftModel):
 
     @property
     def vel(self) -> float:
-        """Velocity of the simulated joint [ticks/s]."""
-        return self.direction * self.twin.joint_state(self.index)[1] * self._ticks_per_rad
+        """Velocity of the simulated joint [ticks/s] (register frame)."""
+        sign = frame_of(self.mem)[0]
+        return sign * self.direction * self.twin.joint_state(self.index)[1] * self._ticks_per_rad
 
     @vel.setter
     def vel(self, value: float) -> None:
@@ -109,8 +129,10 @@ class TwinShaft(ShaftModel):
         """Write the present-value registers from the simulated joint."""
         mem = self.mem
         q, qd, force = self.twin.joint_state(self.index)
-        d = self.direction
-        pos_f = self._center + (d * q + self.offset_rad) * self._ticks_per_rad
+        sign, offset = frame_of(mem)
+        d = sign * self.direction
+        pos_f = sign * (self._center + (self.direction * q + self.offset_rad)
+                        * self._ticks_per_rad) + offset
         vel = d * qd * self._ticks_per_rad
         pos = round(pos_f)
         vel_units = round(vel / self.ticks_per_unit)
@@ -121,10 +143,16 @@ class TwinShaft(ShaftModel):
         pwm = round(885 * max(-1.0, min(1.0, duty))) if mem[64] else 0
         _PRESENT.pack_into(mem, 124, pwm, cur, vel_units, max(-2**31, min(2**31 - 1, pos)))
         mem[140:144] = mem[116:120]
-        moving = abs(vel_units) > _I32.unpack_from(mem, 24)[0]
-        mem[122] = 1 if moving else 0
         in_position = abs(_I32.unpack_from(mem, 116)[0] - pos) <= 1
-        mem[123] = (0x01 if in_position else 0) | (0x02 if moving else 0)
+        position_mode = mem[11] in (3, 4, 5) and mem[64] == 1
+        saturated = abs(cur) >= limit
+        ongoing = position_mode and not saturated and (abs(vel_units) > 0 or not in_position)
+        moving = abs(vel_units) > _I32.unpack_from(mem, 24)[0] or ongoing
+        mem[122] = 1 if moving else 0
+        status = (0x01 if in_position else 0) | (0x02 if ongoing else 0)
+        if position_mode and saturated and not in_position:
+            status |= 0x08  # following error; profile bits 4-5: 00, a step
+        mem[123] = status
 
 
 class TwinRecorder:
