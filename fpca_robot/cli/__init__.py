@@ -36,6 +36,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mock_bus",
     "scan",
     "play",
+    "calibrate",
 )
 
 _EPILOG = """\

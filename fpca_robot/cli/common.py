@@ -13,8 +13,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["BASIS_KINDS", "baud_rate", "expand_folders", "int_at_least", "parse_floats",
-           "warnings_as_lines"]
+__all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "expand_folders",
+           "int_at_least", "parse_floats", "warnings_as_lines"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -107,3 +107,10 @@ def baud_rate(text: str) -> int:
         return int(text.replace("_", ""))
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a baud rate in bit/s") from None
+
+
+def add_calibration_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--calibration FILE`` (joint offsets from ``fpca-robot calibrate``)."""
+    parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                        help="joint offsets measured by 'fpca-robot calibrate' (default: "
+                        "calibration.toml beside the robot config, if it is for that robot)")

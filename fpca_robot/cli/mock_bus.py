@@ -15,6 +15,7 @@ import time
 from collections.abc import Iterator
 from types import FrameType
 
+from fpca_robot.cli.common import add_calibration_option
 from fpca_robot.cli.mock_faults import add_fault_options
 from fpca_robot.errors import ConfigError
 
@@ -67,7 +68,8 @@ def _servos_from_args(args: argparse.Namespace) -> tuple[list[tuple[int, str]], 
             from fpca_robot.robot import load_robot
         except ImportError as exc:  # pragma: no cover - ships with the package
             raise ConfigError(f"--robot needs fpca_robot.robot.config: {exc}") from exc
-        robot = load_robot(args.robot, require_mjcf=False)
+        robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
+                           beside=True)
         servos = [(joint.id, joint.model) for joint in robot.joints]
         if baud is None:
             baud = robot.bus.baudrate
@@ -131,7 +133,7 @@ def _run_twin(args: argparse.Namespace) -> int:
     from fpca_robot.robot import load_robot
     from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
 
-    robot = load_robot(args.robot)
+    robot = load_robot(args.robot, calibration=args.calibration, beside=True)
     baud = robot.bus.baudrate if args.baud is None else args.baud
 
     def _ready(path: str, twin: ServoTwin) -> None:
@@ -180,5 +182,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                         help="bind the servos to the robot's simulated twin (MuJoCo, real "
                         "time): goals move the simulated joints; present position, velocity "
                         "and current come from the physics; needs --robot")
+    add_calibration_option(parser)
     add_fault_options(parser)
     parser.set_defaults(func=run)

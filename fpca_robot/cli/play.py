@@ -17,7 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from fpca_robot.cli.common import baud_rate, int_at_least, warnings_as_lines
+from fpca_robot.cli.common import (
+    add_calibration_option,
+    baud_rate,
+    int_at_least,
+    warnings_as_lines,
+)
 from fpca_robot.cli.mock_faults import add_fault_options
 from fpca_robot.errors import ConfigError, TrajectoryFileError
 
@@ -50,7 +55,8 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.n
     from hw.units import ServoGroup
 
     traj = load_trajectory(args.trajectory)
-    robot = load_robot(args.robot, require_mjcf=False)
+    robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
+                       beside=True)
     specs = {s.name: s for s in robot.servo_specs()}
     unknown = [n for n in traj.joint_names if n not in specs]
     if unknown:
@@ -181,5 +187,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                       help="write the timing statistics as JSON")
     play.add_argument("--json", action="store_true",
                       help="print the statistics as JSON instead of a summary line")
+    add_calibration_option(play)
     add_fault_options(play, "mock-")
     play.set_defaults(func=run_play)

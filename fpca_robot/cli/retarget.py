@@ -6,6 +6,8 @@ import argparse
 import json
 from typing import Any
 
+from fpca_robot.cli.common import add_calibration_option
+
 __all__ = ["register", "run"]
 
 _EPILOG = """\
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     with tqdm(total=3, desc="retarget", unit="step", disable=None, leave=False) as bar:
         motion = read_bvh(args.motion)
-        robot = load_robot(args.robot)
+        robot = load_robot(args.robot, calibration=args.calibration, beside=True)
         bar.update(1)
         result = retarget(motion, robot, args.method, time_scale=args.time_scale,
                           solver=args.solver, periodic=args.periodic, smooth=args.smooth,
@@ -122,6 +124,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("motion", metavar="MOTION.bvh", help="the human motion")
     parser.add_argument("--robot", default="op3",
                         help="robot .toml file, or a name in configs/ (default: op3)")
+    add_calibration_option(parser)
     parser.add_argument("-o", "--output", required=True, metavar="TRAJ.npz",
                         help="trajectory file to write")
     parser.add_argument("--method", choices=("map", "ik"), default="ik",

@@ -7,6 +7,7 @@ import json
 import sys
 from typing import Any
 
+from fpca_robot.cli.common import add_calibration_option
 from fpca_robot.fileio import json_ready
 
 __all__ = ["register", "run_render", "run_validate", "run_view"]
@@ -70,7 +71,8 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any]:
     from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
 
-    return load_robot(args.robot), load_trajectory(args.trajectory)
+    robot = load_robot(args.robot, calibration=args.calibration, beside=True)
+    return robot, load_trajectory(args.trajectory)
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -161,6 +163,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="robot trajectory (t, q, joint_names, fps[, root_pos, root_quat])")
     parser.add_argument("--robot", default="op3",
                         help="robot .toml file, or a name in configs/ (default: op3)")
+    add_calibration_option(parser)
 
 
 def register(subparsers: Any) -> None:

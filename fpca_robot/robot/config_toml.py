@@ -300,15 +300,30 @@ def parse_robot_file(path: Path, *, require_mjcf: bool = True) -> RobotConfig:
         description=description,
         source=path)
 
-def load_robot(path_or_name: str | Path = "op3", *, require_mjcf: bool = True) -> RobotConfig:
-    """Load and validate a robot description.
+def load_robot(path_or_name: str | Path = "op3", *, require_mjcf: bool = True,
+               calibration: str | Path | None = None, beside: bool = False) -> RobotConfig:
+    """Load and validate a robot description, with its calibration if asked.
 
     Args:
         path_or_name: a TOML file, or a name such as ``"op3"`` for the repository's
             ``configs/op3.toml``.
         require_mjcf: check that the MJCF (and scene) files the config names exist.
+        calibration: a calibration file (``fpca-robot calibrate``) whose offsets become the
+            joints' ``offset_rad``.
+        beside: without ``calibration``, take ``calibration.toml`` beside the config when
+            it is there and for this robot (what the commands do).
 
     Raises:
         ConfigError: the message names the file, the table and the key at fault.
     """
-    return parse_robot_file(resolve_config_path(path_or_name), require_mjcf=require_mjcf)
+    robot = parse_robot_file(resolve_config_path(path_or_name), require_mjcf=require_mjcf)
+    if calibration is None and not beside:
+        return robot
+    from fpca_robot.robot.calibration_file import (
+        apply_calibration,
+        calibration_beside,
+        read_calibration,
+    )
+
+    path = Path(calibration) if calibration is not None else calibration_beside(robot)
+    return robot if path is None else apply_calibration(robot, read_calibration(path))
