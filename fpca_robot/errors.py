@@ -15,6 +15,7 @@ __all__ = [
     "InfeasibleMotionError",
     "ModelFileError",
     "MotionFormatError",
+    "OutputError",
     "RetargetError",
     "SynthesisError",
     "TrajectoryFileError",
@@ -78,3 +79,11 @@ class ConfigError(FpcaRobotError, ValueError):
 
 class RetargetError(FpcaRobotError, ValueError):
     """A motion cannot be retargeted onto the robot (unknown skeleton, unmapped joints...)."""
+
+
+class OutputError(FpcaRobotError, ValueError):
+    """An output cannot be written where asked; the message names the path.
+
+    The path is an input of the run, a directory, a device or FIFO, on a read-only file
+    system or a full disk.
+    """

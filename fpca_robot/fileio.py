@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import math
 import os
+import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write", "json_ready", "save_npz_atomic"]
+from fpca_robot.errors import FpcaRobotError, OutputError
+
+__all__ = ["MAX_ARRAY_BYTES", "atomic_path", "atomic_write", "check_destination",
+           "check_npz_sizes", "clear_protected_inputs", "json_ready", "protect_inputs",
+           "save_npz_atomic"]
 
 
 def _umask() -> int:
@@ -22,26 +28,104 @@ def _umask() -> int:
     return mask
 
 
+_PROTECTED: set[tuple[int, int]] = set()  # (device, inode) of this run's input files
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT,
+                 errno.EFBIG, errno.EISDIR, errno.ENOTDIR}
+
+
+def protect_inputs(paths: Iterable[str | os.PathLike[str]]) -> None:
+    """Register the run's input files: :func:`atomic_path` then refuses to replace them.
+
+    Paths that do not name an existing file are ignored.
+    """
+    for p in paths:
+        with contextlib.suppress(OSError, ValueError):
+            st = os.stat(p)
+            if stat.S_ISREG(st.st_mode):
+                _PROTECTED.add((st.st_dev, st.st_ino))
+
+
+def clear_protected_inputs() -> None:
+    """Forget the inputs registered by :func:`protect_inputs` (the next run's are others)."""
+    _PROTECTED.clear()
+
+
+def check_destination(path: str | os.PathLike[str], *, allow_directory: bool = False) -> Path:
+    """The file an output to ``path`` replaces, after the checks that keep data safe.
+
+    A symlink is followed (the file it points at is replaced; the link stays).
+
+    Args:
+        path: the output path as given.
+        allow_directory: accept an existing directory (for outputs that are folders).
+
+    Returns:
+        The resolved destination.
+
+    Raises:
+        OutputError: ``path`` is an input of this run, a directory, or a device, FIFO or
+            socket (which a replacement would turn into a regular file).
+    """
+    real = Path(os.path.realpath(path))
+    try:
+        st = os.stat(real)
+    except FileNotFoundError:
+        return real
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write there: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        if allow_directory:
+            return real
+        raise OutputError(f"{path}: is a directory; expected a file name")
+    if not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"{path}: is not a regular file (a device, FIFO or socket); "
+                          "refusing to replace it")
+    if (st.st_dev, st.st_ino) in _PROTECTED:
+        raise OutputError(f"{path}: is also an input of this command; refusing to replace "
+                          "it (choose another output name)")
+    return real
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
 
-    On any exception the temporary file is removed and ``path`` is left as it was.
-    The parent folder is created if needed.
+    On any exception the temporary file is removed and ``path`` is left as it was. The
+    parent folder is created if needed. An existing file keeps its mode and (where the
+    process may set it) its owner; a symlink's target is replaced, not the link.
+
+    Raises:
+        OutputError: see :func:`check_destination`; or the file system refuses the write
+            (read-only, full, no permission), naming ``path``.
     """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part" + target.suffix,
-                                    dir=target.parent)
+    target = check_destination(path)
+    try:
+        before: os.stat_result | None = os.stat(target)
+    except FileNotFoundError:
+        before = None
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.",
+                                        suffix=".part" + target.suffix, dir=target.parent)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
     os.close(fd)
     tmp = Path(tmp_name)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
+        if before is None:
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
+        else:
+            os.chmod(tmp, stat.S_IMODE(before.st_mode))
+            with contextlib.suppress(PermissionError):
+                os.chown(tmp, before.st_uid, before.st_gid)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, FpcaRobotError) and \
+                exc.errno in _WRITE_ERRNOS:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
         raise
 
 
@@ -55,6 +139,43 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "w",
         yield fh
         fh.flush()
         os.fsync(fh.fileno())
+
+
+MAX_ARRAY_BYTES = 1 << 30
+"""Largest array an input ``.npz`` may hold once inflated [bytes] (1 GiB)."""
+
+
+def check_npz_sizes(path: str | os.PathLike[str], max_bytes: int = MAX_ARRAY_BYTES) -> None:
+    """Refuse an ``.npz`` whose arrays would be too large, before anything is inflated.
+
+    Each member's declared uncompressed size and its ``.npy`` header (shape and dtype) are
+    read without reading the data, so a small file that inflates to gigabytes or a header
+    declaring a huge array is refused at once.
+
+    Raises:
+        ValueError: naming the array, its size and the cap; or a header that cannot be read
+            (a file that is not a zip archive is left to the caller's reader).
+    """
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        return
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            if info.file_size > max_bytes + 4096:
+                raise ValueError(f"array {name!r} inflates to {info.file_size} bytes, more "
+                                 f"than the {max_bytes} allowed")
+            with archive.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            size = math.prod(int(d) for d in shape) * dtype.itemsize
+            if size > max_bytes:
+                raise ValueError(f"array {name!r} declares shape {tuple(shape)} of {dtype} "
+                                 f"({size} bytes), more than the {max_bytes} allowed")
 
 
 def save_npz_atomic(path: str | os.PathLike[str], **arrays: Any) -> None:

@@ -80,6 +80,35 @@ def _diagnosed_errors() -> tuple[type[BaseException], ...]:
     return tuple(types)
 
 
+_OUTPUT_DESTS = ("output", "stats_json", "json")
+
+
+def _guard_outputs(args: argparse.Namespace) -> None:
+    """Protect a command's input files from its outputs and check its output paths first.
+
+    Every output path given is checked before the command runs (not an input, not a device
+    or FIFO), so that a stream or a long computation does not find out at the end.
+
+    Raises:
+        OutputError: naming the output path refused.
+    """
+    from fpca_robot.fileio import check_destination, clear_protected_inputs, protect_inputs
+
+    clear_protected_inputs()
+    inputs: list[str | os.PathLike[str]] = []
+    for key, value in vars(args).items():
+        if key in _OUTPUT_DESTS:
+            continue
+        for item in value if isinstance(value, (list, tuple)) else (value,):
+            if isinstance(item, (str, os.PathLike)) and str(item) not in ("", "-"):
+                inputs.append(item)
+    protect_inputs(inputs)
+    for key in _OUTPUT_DESTS:
+        value = getattr(args, key, None)
+        if isinstance(value, (str, os.PathLike)) and str(value) not in ("", "-"):
+            check_destination(value, allow_directory=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
@@ -88,6 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        _guard_outputs(args)
         return int(args.func(args))
     except _diagnosed_errors() as exc:
         print(f"fpca-robot {args.command}: error: {exc}", file=sys.stderr)
@@ -104,6 +134,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    finally:
+        from fpca_robot.fileio import clear_protected_inputs
+
+        clear_protected_inputs()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -104,11 +104,13 @@ def _progress(rate: float) -> tuple[Callable[[int], None], Callable[[], None]]:
 
 def run_play(args: argparse.Namespace) -> int:
     """Stream a trajectory to the robot's servos."""
-    from fpca_robot.fileio import atomic_write
+    from fpca_robot.fileio import atomic_write, check_destination
     from hw.bus import DynamixelBus
     from hw.streamer import StopReason, StreamConfig, Streamer
 
     robot, group, t, q = _stream_inputs(args)
+    if args.stats_json is not None:  # found out now, not after the stream
+        check_destination(args.stats_json)
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,

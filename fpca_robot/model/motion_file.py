@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 from fpca_robot.errors import FpcaRobotError, ModelFileError
 from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.posepca import PosePCA
-from fpca_robot.fileio import save_npz_atomic
+from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
 
 if TYPE_CHECKING:
@@ -113,8 +114,10 @@ def read_npz(path: str, what: str = "model") -> dict[str, NDArray[Any]]:
         raise ModelFileError(f"{path}: no such model file")
     if os.path.isdir(path):
         raise ModelFileError(f"{path}: is a folder, expected a {what} .npz file")
-    errors = (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile)
+    errors = (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile,
+              zlib.error)
     try:
+        check_npz_sizes(path)
         npz = np.load(path, allow_pickle=False)
     except errors as exc:
         raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "

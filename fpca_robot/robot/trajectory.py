@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import TrajectoryFileError
-from fpca_robot.fileio import save_npz_atomic
+from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
+
+MAX_DURATION_S = 3600.0
+"""Longest trajectory accepted [s] (an hour; longer ones are refused before any work)."""
+MIN_FPS, MAX_FPS = 0.1, 10_000.0
+"""Frame rates accepted [Hz]."""
 
 __all__ = ["Trajectory", "load_trajectory", "save_trajectory"]
 
@@ -77,12 +83,15 @@ def _check(where: str, t: FloatArray, q: FloatArray, names: tuple[str, ...], fps
     if len(set(names)) != len(names):
         dup = sorted({x for x in names if names.count(x) > 1})
         raise TrajectoryFileError(f"{where}: field 'joint_names' repeats {dup}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise TrajectoryFileError(f"{where}: field 'fps' is {fps!r}, expected a positive "
-                                  "number")
+    if not (np.isfinite(fps) and MIN_FPS <= fps <= MAX_FPS):
+        raise TrajectoryFileError(f"{where}: field 'fps' is {fps!r}, expected a frame rate "
+                                  f"in [{MIN_FPS:g}, {MAX_FPS:g}] Hz")
     if not np.all(np.isfinite(t)):
         raise TrajectoryFileError(f"{where}: field 't' has NaN or infinity at sample "
                                   f"{int(np.argmax(~np.isfinite(t)))}")
+    if n > 1 and float(t[-1] - t[0]) > MAX_DURATION_S:
+        raise TrajectoryFileError(f"{where}: field 't' spans {float(t[-1] - t[0]):.6g} s, "
+                                  f"more than the {MAX_DURATION_S:g} s a trajectory may last")
     if n > 1 and np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
         raise TrajectoryFileError(f"{where}: field 't' is not strictly increasing at sample "
@@ -224,8 +233,9 @@ def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
     if not Path(path).is_file():
         raise TrajectoryFileError(f"{where}: no such trajectory file")
     try:
+        check_npz_sizes(path)
         data = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
         raise TrajectoryFileError(f"{where}: not a readable .npz trajectory ({exc})") from None
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise TrajectoryFileError(f"{where}: not an .npz archive of named arrays")
@@ -252,7 +262,7 @@ def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
                 else None
             root_quat = _float_field(where, data, "root_quat") if "root_quat" in data.files \
                 else None
-        except ValueError as exc:
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             if isinstance(exc, TrajectoryFileError):
                 raise
             raise TrajectoryFileError(f"{where}: unreadable field ({exc})") from None
