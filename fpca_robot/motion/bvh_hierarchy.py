@@ -7,7 +7,7 @@ import numpy as np
 from fpca_robot.errors import MotionFormatError
 from fpca_robot.motion.motion import Skeleton
 
-__all__ = ["CHANNEL_AXES", "parse_hierarchy"]
+__all__ = ["CHANNEL_AXES", "MAX_DEPTH", "parse_hierarchy"]
 
 CHANNEL_AXES: dict[str, tuple[str, int]] = {
     f"{a}{kind}": (kind, i) for kind in ("position", "rotation") for i, a in enumerate("XYZ")
@@ -15,6 +15,8 @@ CHANNEL_AXES: dict[str, tuple[str, int]] = {
 """Canonical BVH channel name -> (``"position"`` or ``"rotation"``, axis index)."""
 
 _CANONICAL = {k.lower(): k for k in CHANNEL_AXES}
+MAX_DEPTH = 200
+"""Deepest joint chain read (human skeletons are under 30 deep; deeper is refused)."""
 
 
 class _Tokens:
@@ -89,7 +91,7 @@ class _Builder:
             raise MotionFormatError(f"joint {joint!r}: expected CHANNELS after OFFSET, found "
                                     f"{tok!r}", self.t.name, line)
         count, line = self.t.next("the channel count")
-        if not count.isdigit() or int(count) > 6:
+        if not (count.isascii() and count.isdigit()) or int(count) > 6:
             raise MotionFormatError(f"joint {joint!r}: channel count {count!r} is not an "
                                     "integer from 0 to 6", self.t.name, line)
         layout = []
@@ -110,6 +112,13 @@ class _Builder:
         if name in self.names:
             raise MotionFormatError(f"joint name {name!r} used twice", self.t.name, line)
         j = len(self.names)
+        depth, up = 0, parent
+        while up >= 0:
+            depth, up = depth + 1, self.parents[up]
+        if depth >= MAX_DEPTH:
+            raise MotionFormatError(f"joint {name!r} is {depth} joints below the root; a "
+                                    f"hierarchy may be at most {MAX_DEPTH} deep", self.t.name,
+                                    line)
         self.names.append(name)
         self.parents.append(parent)
         self.t.expect("{")

@@ -234,6 +234,9 @@ def parse_robot_file(path: Path, *, require_mjcf: bool = True) -> RobotConfig:
     try:
         with open(path, "rb") as fh:
             doc = tomllib.load(fh)
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text at byte {exc.start} (a robot config is "
+                          "TOML, UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
     except OSError as exc:

@@ -18,6 +18,7 @@ Readers check every shape, finiteness and the names, and raise
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
 import zlib
@@ -33,6 +34,8 @@ from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
 
 MAX_DURATION_S = 3600.0
 """Longest trajectory accepted [s] (an hour; longer ones are refused before any work)."""
+MAX_ANGLE_RAD = 8 * math.pi
+"""Largest joint angle a trajectory may hold [rad] (four turns; joint limits are far less)."""
 MIN_FPS, MAX_FPS = 0.1, 10_000.0
 """Frame rates accepted [Hz]."""
 
@@ -102,6 +105,11 @@ def _check(where: str, t: FloatArray, q: FloatArray, names: tuple[str, ...], fps
         raise TrajectoryFileError(f"{where}: field 'q' has {float(q[row, col])} at sample {row} "
                                   f"(t = {t[row]:.4f} s), joint {names[col]!r}; expected "
                                   "finite radians")
+    if q.size and float(np.abs(q).max()) > MAX_ANGLE_RAD:
+        row, col = (int(v) for v in np.unravel_index(int(np.argmax(np.abs(q))), q.shape))
+        raise TrajectoryFileError(f"{where}: field 'q' has {float(q[row, col]):.6g} rad at "
+                                  f"sample {row}, joint {names[col]!r}; expected angles within "
+                                  f"+-{MAX_ANGLE_RAD:g} rad")
     if root_pos is not None:
         _check_per_sample(where, "root_pos", root_pos, (n, 3))
     if root_quat is not None:
