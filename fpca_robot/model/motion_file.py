@@ -201,7 +201,32 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
             root_profiles=np.asarray(data["clip_root_profiles"], dtype=np.float64),
             settings={k: float(data[f"set_{k}"]) for k in _SETTINGS})
     _check_shapes(model, name)
+    _check_values(model, name)
     return model
+
+
+def _check_values(model: MotionModel, name: str) -> None:
+    """Refuse values that would make a model synthesize nonsense.
+
+    Eigenvalues must be finite and non-negative; clip rates and durations finite and
+    positive.
+    """
+    pose_ev = np.asarray(model.pose.eigenvalues_, dtype=float)
+    for key, values in (("fpca_eigenvalues", model.eigenvalues),
+                        ("pose_eigenvalues", pose_ev)):
+        values = np.asarray(values, dtype=float)
+        scale = float(np.nanmax(np.abs(values))) if values.size else 0.0
+        bad = ~np.isfinite(values) | (values < -1e-9 * max(scale, 1e-300))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ModelFileError(f"{name}: field {key}[{i}] is {values[i]!r}; eigenvalues "
+                                 "must be finite and non-negative")
+    for key, values in (("clip_fps", model.fps), ("clip_durations", model.durations)):
+        bad = ~np.isfinite(values) | (values <= 0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ModelFileError(f"{name}: field {key}[{i}] is {float(values[i])!r}; "
+                                 "expected a positive number")
 
 
 def _check_shapes(model: MotionModel, name: str) -> None:

@@ -13,7 +13,6 @@ about 250 cases in all, a few seconds each batch); the hostile headers are fixed
 from __future__ import annotations
 
 import io
-import os
 import tempfile
 import zipfile
 from collections.abc import Callable
