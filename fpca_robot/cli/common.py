@@ -14,7 +14,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "expand_folders",
-           "int_at_least", "parse_floats", "warnings_as_lines"]
+           "float_in", "int_at_least", "parse_floats", "warnings_as_lines"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -114,3 +114,24 @@ def add_calibration_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calibration", type=Path, default=None, metavar="FILE",
                         help="joint offsets measured by 'fpca-robot calibrate' (default: "
                         "calibration.toml beside the robot config, if it is for that robot)")
+
+
+def float_in(low: float, high: float, what: str) -> Callable[[str], float]:
+    """An argparse ``type`` reading a finite number in ``(low, high]``.
+
+    Args:
+        low: exclusive lower bound.
+        high: inclusive upper bound (a cap that keeps memory and time bounded).
+        what: what the number is, with its unit, for the message.
+    """
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number ({what})") from None
+        if not (value == value and low < value <= high):
+            raise argparse.ArgumentTypeError(f"{text!r} is outside ({low:g}, {high:g}] ({what})")
+        return value
+
+    return parse

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from fpca_robot.cli.common import add_calibration_option
+from fpca_robot.cli.common import add_calibration_option, float_in
 from fpca_robot.fileio import json_ready
 
 __all__ = ["register", "run_render", "run_validate", "run_view"]
@@ -194,7 +194,7 @@ def register(subparsers: Any) -> None:
                    help="video file to write (format from the suffix)")
     r.add_argument("--physics", action="store_true",
                    help="film the physics playback instead of the kinematic replay")
-    r.add_argument("--fps", type=float, default=None,
+    r.add_argument("--fps", type=float_in(0.0, 240.0, "video frames per second"), default=None,
                    help="video frame rate (default: the trajectory's, at most 60)")
     r.add_argument("--width", type=int, default=640, help="frame width in pixels (640)")
     r.add_argument("--height", type=int, default=480, help="frame height in pixels (480)")

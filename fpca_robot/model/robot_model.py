@@ -42,6 +42,8 @@ from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["RobotMotionModel", "clip_duration"]
 
+_MAX_FRAMES = 1_000_000  # most frames one synthesis makes (as model.synthesis)
+
 FloatArray = NDArray[np.float64]
 
 
@@ -335,6 +337,9 @@ class RobotMotionModel:
         if not self.periodic and cycles != 1:
             raise SynthesisError(f"{cycles} cycles asked of a non-periodic (B-spline) model; "
                                  "it plays once")
+        if cycles * duration * fps > _MAX_FRAMES:
+            raise SynthesisError(f"{cycles * duration * fps:.3g} frames asked (duration x fps "
+                                 f"x cycles); at most {_MAX_FRAMES} are made")
         n = int(round(cycles * duration * fps)) if self.periodic \
             else int(round(duration * fps)) + 1
         if n < 2:

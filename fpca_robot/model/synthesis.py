@@ -270,6 +270,7 @@ class Synthesizer:
         _check_rate(fps, "frame rate")
         for label, dur in (("from", duration_from), ("to", duration_to)):
             _check_rate(dur, f"cycle duration ({label})")
+        _check_frames(int(n_cycles) * max(duration_from, duration_to) * fps)
         a0, a1 = self.full_alpha(alpha_from), self.full_alpha(alpha_to)
         shape = smooth_ramp if ramp == "smooth" else (lambda x: np.clip(x, 0.0, 1.0))
         taus = [0.0]
@@ -329,6 +330,7 @@ class Synthesizer:
             raise SynthesisError(f"cycles {cycles!r}: expected an integer >= 1")
         if cycles != 1 and not self.model.periodic:
             raise SynthesisError("repeating cycles needs a periodic (Fourier) model")
+        _check_frames(dur * fps * int(cycles))
         per = max(2, int(round(dur * fps)))
         if self.model.periodic:
             tau = np.arange(per * int(cycles)) / per
@@ -357,6 +359,16 @@ class Synthesizer:
         real = 1.0 / (fps * np.gradient(t))
         speed = np.asarray([self.speed(row) * self.duration(row) for row in a]) / real
         return self.model.spec.to_motion(feats, fps, self.root_path(t, speed, fps), name=name)
+
+
+MAX_FRAMES = 1_000_000
+"""Most frames one synthesis makes (an hour at 250 fps); more is refused before allocating."""
+
+
+def _check_frames(frames: float) -> None:
+    if frames > MAX_FRAMES:
+        raise SynthesisError(f"{frames:.3g} frames asked (duration x frame rate x cycles); at "
+                             f"most {MAX_FRAMES} are made")
 
 
 def _check_rate(value: float, label: str) -> None:

@@ -15,26 +15,16 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tests_fuzz_models_seed import model_file
 
 from fpca_robot.cli import main
-from fpca_robot.demo.family import generate_clip
-from fpca_robot.motion.bvh import write_bvh
 
 DEST_TEXT = "destination before the run\n"
 
 
 @pytest.fixture(scope="module")
 def model_bytes(tmp_path_factory: pytest.TempPathFactory) -> bytes:
-    folder = tmp_path_factory.mktemp("model")
-    clips = []
-    for i in range(4):
-        clips.append(folder / f"walk{i}.bvh")
-        write_bvh(generate_clip("walk", seed=0, clip_index=i, fps=30.0), clips[-1])
-    out = folder / "walk.npz"
-    with redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
-        assert main(["fit", *map(str, clips), "--n-basis", "7", "--samples", "30",
-                     "--pose-dims", "4", "-o", str(out)]) == 0
-    return out.read_bytes()
+    return model_file(tmp_path_factory.mktemp("model")).read_bytes()
 
 
 def check_model(data: bytes, *, must_fail: bool) -> str:
