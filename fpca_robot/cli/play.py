@@ -17,8 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from fpca_robot.cli.common import baud_rate, int_at_least, warnings_as_lines
-from fpca_robot.errors import TrajectoryFileError
+from fpca_robot.cli.common import (
+    add_calibration_option,
+    baud_rate,
+    int_at_least,
+    warnings_as_lines,
+)
+from fpca_robot.cli.mock_faults import add_fault_options
+from fpca_robot.errors import ConfigError, TrajectoryFileError
 
 __all__ = ["register", "run_play"]
 
@@ -34,10 +40,13 @@ speed limit per cycle, and a final guard refuses anything else. Ctrl-C or SIGTER
 to a hold (--on-stop hold, the default) or switches torque off (--on-stop torque_off);
 after a fault (hardware error, lost servo, tracking error) torque goes off. Exit status:
 0 completed, 2 bad input or a fault, 130 interrupted.
+
+fault injection on the emulator (--mock only):
+  fpca-robot play hold.npz --robot op3 --mock --mock-stall 13 --mock-thermal-tau 0.5
+    servo 13 is stalled where it stands; pressing toward its goals it heats until its
+    Overheating shutdown, and the stream stops (hardware_error, naming servo 13 and
+    "overheating") with torque off.
 """
-
-_EXIT = {"completed": 0, "interrupted": 130, "terminated": 130}
-
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
     """The robot, the servo group, and the trajectory's times and columns in group order."""
@@ -46,7 +55,8 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.n
     from hw.units import ServoGroup
 
     traj = load_trajectory(args.trajectory)
-    robot = load_robot(args.robot, require_mjcf=False)
+    robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
+                       beside=True)
     specs = {s.name: s for s in robot.servo_specs()}
     unknown = [n for n in traj.joint_names if n not in specs]
     if unknown:
@@ -59,8 +69,12 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.n
     return robot, group, traj.t, traj.q[:, columns]
 
 
-def _mock_port(robot: Any, baud: int) -> Any:
-    """An in-process emulator of the robot's servos, standing, on the real clock."""
+def _mock_port(robot: Any, baud: int, args: argparse.Namespace) -> Any:
+    """An in-process emulator of the robot's servos, standing, on the real clock.
+
+    The fault options (``--mock-stall``, ``--mock-thermal-tau``) are applied to it.
+    """
+    from fpca_robot.cli.mock_faults import apply_faults
     from hw.emulator import VirtualBus
     from hw.ports import EmulatedPortHandler
     from hw.units import ServoGroup
@@ -72,6 +86,7 @@ def _mock_port(robot: Any, baud: int) -> Any:
     for spec, ticks in zip(everyone.specs, standing.tolist(), strict=True):
         vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
                        return_delay_time=0)
+    apply_faults(vbus, args, "--mock-stall")
     return EmulatedPortHandler(vbus, "mock")
 
 
@@ -89,16 +104,20 @@ def _progress(rate: float) -> tuple[Callable[[int], None], Callable[[], None]]:
 
 def run_play(args: argparse.Namespace) -> int:
     """Stream a trajectory to the robot's servos."""
-    from fpca_robot.fileio import atomic_write
+    from fpca_robot.fileio import atomic_write, check_destination
     from hw.bus import DynamixelBus
-    from hw.streamer import StreamConfig, Streamer
+    from hw.streamer import StopReason, StreamConfig, Streamer
 
     robot, group, t, q = _stream_inputs(args)
+    if args.stats_json is not None:  # found out now, not after the stream
+        check_destination(args.stats_json)
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
                           return_delay_us=int(robot.bus.return_delay_us))
-    port = _mock_port(robot, baud) if args.mock else args.port
+    if not args.mock and (args.stall or args.thermal_tau is not None):
+        raise ConfigError("--mock-stall and --mock-thermal-tau need --mock")
+    port = _mock_port(robot, baud, args) if args.mock else args.port
     on_cycle, close_bar = _progress(rate)
     with warnings_as_lines("play"):
         bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
@@ -107,7 +126,7 @@ def run_play(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         try:
             stats = Streamer(bus, group, config=config, on_cycle=on_cycle).run(t, q)
-            if stats.final_torque.startswith("on"):
+            if stats.final_torque is not None and stats.final_torque.on:
                 bus.torque_off_on_close = False
         finally:
             close_bar()
@@ -128,7 +147,9 @@ def run_play(args: argparse.Namespace) -> int:
               f"{stats.overruns} overruns, {stats.read_failures} read failures, "
               f"{stats.limit_violations_sent} limit violations sent; torque "
               f"{stats.final_torque}")
-    code = _EXIT.get(stats.stopped_reason, 2)
+    reason = stats.stopped_reason
+    code = 0 if reason is StopReason.COMPLETED else (
+        130 if reason is not None and reason.interruption else 2)
     if code == 2:
         print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
               file=sys.stderr)
@@ -168,4 +189,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                       help="write the timing statistics as JSON")
     play.add_argument("--json", action="store_true",
                       help="print the statistics as JSON instead of a summary line")
+    add_calibration_option(play)
+    add_fault_options(play, "mock-")
     play.set_defaults(func=run_play)

@@ -7,6 +7,7 @@ import json
 import sys
 from typing import Any
 
+from fpca_robot.cli.common import add_calibration_option, float_in
 from fpca_robot.fileio import json_ready
 
 __all__ = ["register", "run_render", "run_validate", "run_view"]
@@ -79,7 +80,8 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any]:
     from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
 
-    return load_robot(args.robot), load_trajectory(args.trajectory)
+    robot = load_robot(args.robot, calibration=args.calibration, beside=True)
+    return robot, load_trajectory(args.trajectory)
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -180,6 +182,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="robot trajectory (t, q, joint_names, fps[, root_pos, root_quat])")
     parser.add_argument("--robot", default="op3",
                         help="robot .toml file, or a name in configs/ (default: op3)")
+    add_calibration_option(parser)
 
 
 def register(subparsers: Any) -> None:
@@ -220,7 +223,7 @@ def register(subparsers: Any) -> None:
                    help="video file to write (format from the suffix)")
     r.add_argument("--physics", action="store_true",
                    help="film the physics playback instead of the kinematic replay")
-    r.add_argument("--fps", type=float, default=None,
+    r.add_argument("--fps", type=float_in(0.0, 240.0, "video frames per second"), default=None,
                    help="video frame rate (default: the trajectory's, at most 60)")
     r.add_argument("--width", type=int, default=640, help="frame width in pixels (640)")
     r.add_argument("--height", type=int, default=480, help="frame height in pixels (480)")

@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 from fpca_robot.live.commands import Command, CommandError, parse_command
 from fpca_robot.live.synth import LiveSynth
+from hw.stream_types import StopReason
 
 __all__ = ["prepare_commands", "read_stream", "run_live"]
 
@@ -76,12 +77,12 @@ def run_live(streamer: Any, synth: LiveSynth, duration: float | None = None
         ``stop_command`` or what the streamer reports.
     """
     end = math.inf if duration is None else float(duration)
-    synth.on_stop = lambda: streamer.request_stop("stop_command")
+    synth.on_stop = lambda: streamer.request_stop(StopReason.STOP_COMMAND)
 
     def source(u: float) -> Any:
         if u >= end and not synth.stopped:
             synth.stopped = True
-            streamer.request_stop("duration")
+            streamer.request_stop(StopReason.DURATION)
         return synth.goal(u)
 
     stats = streamer.run_source(synth.first_goal(), source, math.inf)

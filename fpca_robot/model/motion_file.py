@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 from fpca_robot.errors import FpcaRobotError, ModelFileError
 from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.posepca import PosePCA
-from fpca_robot.fileio import save_npz_atomic
+from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
@@ -135,8 +136,10 @@ def read_npz(path: str, what: str = "model") -> dict[str, NDArray[Any]]:
         raise ModelFileError(f"{path}: no such model file")
     if os.path.isdir(path):
         raise ModelFileError(f"{path}: is a folder, expected a {what} .npz file")
-    errors = (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile)
+    errors = (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile,
+              zlib.error)
     try:
+        check_npz_sizes(path)
         npz = np.load(path, allow_pickle=False)
     except errors as exc:
         raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "
@@ -235,7 +238,32 @@ def load_model(path: str | os.PathLike[str]) -> MotionModel:
             **float_fields(data, {k: f"clip_{k}" for k in ("fps", "speeds", "root_profiles")}),
             options=read_options(MotionFitOptions, data))
     _check_shapes(model, name)
+    _check_values(model, name)
     return model
+
+
+def _check_values(model: MotionModel, name: str) -> None:
+    """Refuse values that would make a model synthesize nonsense.
+
+    Eigenvalues must be finite and non-negative; clip rates and durations finite and
+    positive.
+    """
+    pose_ev = np.asarray(model.pose.eigenvalues_, dtype=float)
+    for key, values in (("fpca_eigenvalues", model.eigenvalues),
+                        ("pose_eigenvalues", pose_ev)):
+        values = np.asarray(values, dtype=float)
+        scale = float(np.nanmax(np.abs(values))) if values.size else 0.0
+        bad = ~np.isfinite(values) | (values < -1e-9 * max(scale, 1e-300))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ModelFileError(f"{name}: field {key}[{i}] is {values[i]!r}; eigenvalues "
+                                 "must be finite and non-negative")
+    for key, values in (("clip_fps", model.fps), ("clip_durations", model.durations)):
+        bad = ~np.isfinite(values) | (values <= 0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ModelFileError(f"{name}: field {key}[{i}] is {float(values[i])!r}; "
+                                 "expected a positive number")
 
 
 def _check_shapes(model: MotionModel, name: str) -> None:
