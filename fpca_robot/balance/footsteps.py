@@ -36,7 +36,7 @@ BoolArray = NDArray[np.bool_]
 
 SIDES = ("l", "r")
 
-MAX_GAP_S = 0.15
+MAX_GAP_S = 0.2
 """Longest stretch with neither foot detected down that still counts as walking [s]."""
 
 MIN_STEP_M = 0.03
@@ -218,7 +218,9 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
         for a, b in _runs(st[:, i]):
             p = np.median(pos[a:b, i], axis=0) - origin
             t_on = 0.0 if a == 0 else float(times[a])
-            t_off = float(times[last]) + settle if b - 1 == last else float(times[b - 1])
+            # a stance holds until the next frame: a double support of n frames lasts n
+            # frame steps (at least min_double_s), not n - 1
+            t_off = float(times[last]) + settle if b - 1 == last else float(times[b])
             out.append(Footstep(side, t_on, t_off, stride_scale * float(p @ heading),
                                 sign * 0.5 * step_width))
         steps[side] = out

@@ -44,7 +44,6 @@ __all__ = ["RobotMotionModel", "clip_duration"]
 _MAX_FRAMES = 1_000_000  # most frames one synthesis makes (as model.synthesis)
 
 FloatArray = NDArray[np.float64]
-_MAX_FRAMES = 10_000_000  # about 90 hours at 30 fps
 
 
 def clip_duration(n_frames: int, fps: float, periodic: bool) -> float:
@@ -312,9 +311,6 @@ class RobotMotionModel(FittedCurves):
         if not self.periodic and cycles != 1:
             raise SynthesisError(f"{cycles} cycles asked of a non-periodic (B-spline) model; "
                                  "it plays once")
-        if cycles * duration * fps > _MAX_FRAMES:
-            raise SynthesisError(f"{cycles * duration * fps:.3g} frames asked (duration x fps "
-                                 f"x cycles); at most {_MAX_FRAMES} are made")
         n = int(round(cycles * duration * fps)) if self.periodic \
             else int(round(duration * fps)) + 1
         if not 2 <= n <= _MAX_FRAMES:
