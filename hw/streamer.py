@@ -32,11 +32,17 @@ from hw.imu import ImuReader, ImuSample
 from hw.safety import SafetyGuard
 from hw.units import ServoGroup, rad_per_tick
 
-__all__ = ["StreamConfig", "StreamStats", "Streamer", "minimum_jerk"]
+__all__ = ["GoalCorrection", "StreamConfig", "StreamStats", "Streamer", "minimum_jerk"]
 
 _log = logging.getLogger(__name__)
 # Stops after which the configured on_stop applies; after a fault, torque always goes off.
-_CLEAN = ("completed", "interrupted", "terminated")
+# A lost IMU is not a servo fault: the servos can hold the robot where it stands.
+_CLEAN = ("completed", "interrupted", "terminated", "imu_lost")
+
+#: ``(trajectory time [s] or None during the safe start, goal [rad] (J,), latest IMU
+#: reading or None when the last read failed) -> goal [rad] (J,)``.
+GoalCorrection = Callable[[float | None, NDArray[np.float64], ImuSample | None],
+                          NDArray[np.float64]]
 
 
 def minimum_jerk(u: float) -> float:
@@ -173,6 +179,11 @@ class Streamer:
         imu: read the sub-controller's IMU every cycle, after the positions (a failed IMU
             read is counted in ``imu_failures`` and does not stop the stream); the latest
             reading is :attr:`last_imu`.
+        correct: called every cycle with the trajectory time, the planned goal and the
+            latest IMU reading (``None`` after a failed read); its goal goes to the
+            servos through the same safety guard (a closed-loop controller).
+        imu_required: stop (``imu_lost``, then ``on_stop``) after ``max_read_failures``
+            IMU reads in a row failed, instead of carrying on.
     """
 
     def __init__(self, bus: DynamixelBus, group: ServoGroup, *,
@@ -180,7 +191,8 @@ class Streamer:
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
                  on_cycle: Callable[[int], None] | None = None, handle_signals: bool = True,
-                 imu: ImuReader | None = None):
+                 imu: ImuReader | None = None, correct: GoalCorrection | None = None,
+                 imu_required: bool = False):
         self.bus, self.group = bus, group
         self.config = config or StreamConfig()
         self.period = 1.0 / self.config.rate_hz
@@ -189,6 +201,9 @@ class Streamer:
         self.handle_signals = handle_signals
         self.imu = imu
         self.last_imu: ImuSample | None = None
+        self.correct, self.imu_required = correct, imu_required
+        self._imu_fresh = False
+        self._imu_misses = 0
         self._stop_request: str | None = None
         self._last_warn = -math.inf
         self._last_step = np.zeros(len(group), dtype=np.int64)
@@ -275,9 +290,16 @@ class Streamer:
 
         def plan(tau: float) -> NDArray[np.float64]:
             if tau < t_start:
-                return start_q + (qq[0] - start_q) * minimum_jerk(tau / t_start)
-            u = (tau - t_start) % span if tau < total else span
-            return self._interp(t_list, qq, t_list[0] + u)
+                goal = start_q + (qq[0] - start_q) * minimum_jerk(tau / t_start)
+                traj_t: float | None = None
+            else:
+                u = (tau - t_start) % span if tau < total else span
+                traj_t = t_list[0] + u
+                goal = self._interp(t_list, qq, traj_t)
+            if self.correct is None:
+                return goal
+            imu = self.last_imu if self._imu_fresh else None
+            return np.asarray(self.correct(traj_t, goal, imu), dtype=np.float64)
 
         last_goal = hold
         with self._signals():
@@ -395,8 +417,14 @@ class Streamer:
         try:
             self.last_imu = self.imu.read()
             stats.imu_reads += 1
-        except BusTimeoutError:
+            self._imu_fresh, self._imu_misses = True, 0
+        except BusTimeoutError as exc:
             stats.imu_failures += 1
+            self._imu_fresh = False
+            self._imu_misses += 1
+            if self.imu_required and self._imu_misses >= self.config.max_read_failures:
+                raise _StopError("imu_lost", f"{self._imu_misses} IMU reads in a row "
+                                 f"failed (ID {self.imu.servo_id}): {exc}") from exc
 
     def _torque_off_quietly(self) -> None:
         """Torque off on every servo after an unexpected error (best effort)."""

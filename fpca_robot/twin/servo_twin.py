@@ -101,6 +101,9 @@ class ServoTwin:
         start_time: bus time at which the simulation started [s].
         idle_step_s: in real time, the longest wall time between two catch-ups of the
             physics when no packet arrives [s].
+        step_hooks: called (no arguments) after every physics step, e.g. the emulated
+            IMU (:func:`fpca_robot.twin.imu.attach_imu`).
+        torso_body: body index of the torso; root_qpos: ``data.qpos`` index of the root.
 
     Raises:
         BusError: bad arrays, or a scene whose joints or actuators do not match.
@@ -147,6 +150,8 @@ class ServoTwin:
         self._dadr = self.dof_indices = built.dof_indices
         self._act = self.actuator_ids = built.actuator_ids
         self._root_adr, self._torso = built.root_qpos, built.torso_body
+        self.torso_body, self.root_qpos = int(built.torso_body), int(built.root_qpos)
+        self.step_hooks: list[Callable[[], None]] = []
         self._kp = self.model.actuator_gainprm[self._act, 0].copy()
         self._kv = -self.model.actuator_biasprm[self._act, 2].copy()
         self._fmax = np.abs(self.model.actuator_forcerange[self._act]).max(axis=1)
@@ -242,10 +247,12 @@ class ServoTwin:
                 self._time_slip += lag - 0.25
                 target = self.steps + round(0.25 / self.dt)
             self._apply_servo_commands()
-            mj_step, m, d = self._mj.mj_step, self.model, self.data
+            mj_step, m, d, hooks = self._mj.mj_step, self.model, self.data, self.step_hooks
             while self.steps < target:
                 mj_step(m, d)
                 self.steps += 1
+                for hook in hooks:
+                    hook()
                 self._check_overload()
                 self._record()
             self._snapshot()
