@@ -27,20 +27,27 @@ examples:
   fpca-robot play walk.npz --robot configs/op3.toml --mock
   fpca-robot play walk.npz --robot configs/op3.toml --port /dev/ttyUSB0 --loop 3
   fpca-robot play walk.npz --robot op3 --mock --rate 125 --stats-json stats.json
+  fpca-robot play walk.npz --robot op3 --port /dev/ttyUSB0 --stabilizer
+
+--stabilizer reads the IMU of the sub-controller (OpenCR, ID 200) over the bus every
+cycle and corrects the stance leg's goals (the robot config's [stabilizer] gains), each
+foot's load weight taken from the trajectory's planned support (the OP3 has no foot
+sensors); the corrected goals go through the same guard. After 5 failed IMU reads in a
+row the stream stops (imu_lost): it ramps to a hold and keeps torque on.
 
 The robot starts with a minimum-jerk move from its present pose to the first frame, at
 half of each joint's speed limit; every goal is clamped to the joint limits and to the
 speed limit per cycle, and a final guard refuses anything else. Ctrl-C or SIGTERM ramps
 to a hold (--on-stop hold, the default) or switches torque off (--on-stop torque_off);
 after a fault (hardware error, lost servo, tracking error) torque goes off. Exit status:
-0 completed, 2 bad input or a fault, 130 interrupted.
+0 completed, 2 bad input or a fault (imu_lost included), 130 interrupted.
 """
 
 _EXIT = {"completed": 0, "interrupted": 130, "terminated": 130}
 
 
-def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.ndarray]:
-    """The robot, the servo group, and the trajectory's times and columns in group order."""
+def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, np.ndarray]:
+    """The robot, the servo group, the trajectory, and its servo goals in group order."""
     from fpca_robot.robot import load_robot
     from fpca_robot.robot.trajectory import load_trajectory
     from hw.units import ServoGroup
@@ -56,11 +63,23 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, np.ndarray, np.n
             f"{', '.join(robot.joint_names)})")
     group = ServoGroup(specs[n] for n in robot.joint_names if n in traj.joint_names)
     columns = group.index_of(traj.joint_names)
-    return robot, group, traj.t, traj.q[:, columns]
+    return robot, group, traj, traj.goals[:, columns]
 
 
-def _mock_port(robot: Any, baud: int) -> Any:
-    """An in-process emulator of the robot's servos, standing, on the real clock."""
+def _stabilizer(robot: Any, group: Any, traj: Any, where: str) -> Any:
+    """The bus stabilizer, its foot loads from the trajectory's planned support."""
+    from fpca_robot.balance import Stabilizer, stabilizer_gains
+    from fpca_robot.balance.streaming import BusStabilizer, planned_support
+
+    return BusStabilizer(robot, Stabilizer(robot, stabilizer_gains(robot)), group.names,
+                         planned_support(robot, traj, where=where))
+
+
+def _mock_port(robot: Any, baud: int, imu: bool = False) -> Any:
+    """An in-process emulator of the robot's servos, standing, on the real clock.
+
+    With ``imu`` the sub-controller (OpenCR, ID 200) joins the bus, its IMU at rest upright.
+    """
     from hw.emulator import VirtualBus
     from hw.ports import EmulatedPortHandler
     from hw.units import ServoGroup
@@ -72,6 +91,11 @@ def _mock_port(robot: Any, baud: int) -> Any:
     for spec, ticks in zip(everyone.specs, standing.tolist(), strict=True):
         vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
                        return_delay_time=0)
+    if imu:
+        from hw.opencr import OpenCrEmulator
+
+        opencr = vbus.add_device(OpenCrEmulator())
+        opencr.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665))
     return EmulatedPortHandler(vbus, "mock")
 
 
@@ -91,22 +115,29 @@ def run_play(args: argparse.Namespace) -> int:
     """Stream a trajectory to the robot's servos."""
     from fpca_robot.fileio import atomic_write
     from hw.bus import DynamixelBus
+    from hw.imu import ImuReader
     from hw.streamer import StreamConfig, Streamer
 
-    robot, group, t, q = _stream_inputs(args)
+    robot, group, traj, q = _stream_inputs(args)
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
                           return_delay_us=int(robot.bus.return_delay_us))
-    port = _mock_port(robot, baud) if args.mock else args.port
+    correct = _stabilizer(robot, group, traj, str(args.trajectory)) if args.stabilizer \
+        else None
+    port = _mock_port(robot, baud, imu=args.stabilizer) if args.mock else args.port
     on_cycle, close_bar = _progress(rate)
     with warnings_as_lines("play"):
         bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
         print(f"fpca-robot play: streaming {len(group)} joints at {rate:g} Hz on "
-              f"{'the emulator' if args.mock else args.port}; Ctrl-C stops safely",
+              f"{'the emulator' if args.mock else args.port}"
+              f"{', stabilizer on (IMU at ID 200)' if correct else ''}; Ctrl-C stops safely",
               file=sys.stderr, flush=True)
         try:
-            stats = Streamer(bus, group, config=config, on_cycle=on_cycle).run(t, q)
+            reader = ImuReader(bus) if correct is not None else None
+            stats = Streamer(bus, group, config=config, on_cycle=on_cycle, imu=reader,
+                             correct=correct, imu_required=correct is not None
+                             ).run(traj.t, q)
             if stats.final_torque.startswith("on"):
                 bus.torque_off_on_close = False
         finally:
@@ -114,7 +145,8 @@ def run_play(args: argparse.Namespace) -> int:
             bus.close()
     report = stats.to_dict()
     report.update(trajectory=str(args.trajectory), port="mock" if args.mock else args.port,
-                  baud=baud, joints=list(group.names))
+                  baud=baud, joints=list(group.names),
+                  stabilizer=correct.summary() if correct is not None else None)
     if args.stats_json:
         with atomic_write(args.stats_json) as fh:
             json.dump(report, fh, indent=2)
@@ -164,6 +196,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     play.add_argument("--on-stop", choices=("hold", "torque_off"), default="hold",
                       help="after the end or Ctrl-C: hold the last pose or switch torque off "
                       "(default: %(default)s)")
+    play.add_argument("--stabilizer", action="store_true",
+                      help="closed loop: read the IMU (sub-controller, ID 200) over the bus "
+                      "each cycle and correct the stance leg's goals (see below)")
     play.add_argument("--stats-json", type=Path, metavar="FILE",
                       help="write the timing statistics as JSON")
     play.add_argument("--json", action="store_true",
