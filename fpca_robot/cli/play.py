@@ -94,7 +94,8 @@ def _mock_port(robot: Any, baud: int, imu: bool = False) -> Any:
     if imu:
         from hw.opencr import OpenCrEmulator
 
-        opencr = vbus.add_device(OpenCrEmulator())
+        opencr = OpenCrEmulator()
+        vbus.add_device(opencr)
         opencr.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665))
     return EmulatedPortHandler(vbus, "mock")
 
