@@ -27,8 +27,9 @@ robot).
 files in the output folder:
   model.npz                          the motion model ('fpca-robot info model.npz')
   spectrum.png, eigenfunctions.png, coefficient_plane.png   its figures
-  walk_to_jog.bvh, stair_step.bvh    the synthesized human motions
-  walk_to_jog.npz, stair_step.npz    the robot trajectories (t, q, joint_names, root)
+  walk_to_jog.bvh, stair_step.bvh, walk.bvh   the synthesized human motions
+  walk_to_jog.npz, stair_step.npz, walk.npz   the robot trajectories (t, q, joint_names,
+                                     root; the balanced walk's goal_offset)
   report.json                        validation: robot, passed, trajectories {name: the
                                      'validate --json' report}
   walk_to_jog.mp4, stair_step.mp4    kinematic replays (where offscreen rendering works)
@@ -40,7 +41,12 @@ files in the output folder:
                                      wall_time_s, data, model, synthesis, retarget,
                                      validation, stream)
 
-A trajectory that validation says would fall is streamed with the twin's torso on a stand.
+The synthesized walk is retargeted with balance (--balance), validated with the
+stabilizer and streamed on the free robot (no stand) with the stabilizer reading the
+emulated IMU (OpenCR, ID 200) over the bus. The walk-to-jog is not balanced: the jog has
+flight phases, which a quasi-static walk on flat feet cannot have; the stair step needs
+stairs under it. A trajectory that validation says would fall is streamed with the twin's
+torso on a stand.
 
 examples:
   fpca-robot demo                    everything, into out/
@@ -178,9 +184,18 @@ def format_summary(s: dict[str, Any]) -> str:
     if "retarget" in s:
         r = s["retarget"]
         parts = [f"{n}: {r[n]['duration_s']:.2f} s (slowed x{r[n]['time_scale']:.2f} for "
-                 f"speed, x{r[n].get('torque_time_scale', 1.0):.2f} more for torque)"
+                 f"speed, x{r[n].get('torque_time_scale') or 1.0:.2f} more for torque)"
                  for n in r if n != "robot"]
         lines.append(f"  retarget    {r['robot']}: {'; '.join(parts)}")
+        for n in r:
+            bal = r[n].get("balance") if isinstance(r[n], dict) else None
+            if isinstance(bal, dict):
+                lines.append(f"    {n}: balanced, {bal['footfalls']} footfalls, ZMP margin "
+                             f"{bal['zmp_margin_mm']:.1f} mm, stride x{bal['stride_scale']:.2f},"
+                             f" {bal['speed_m_per_s']:.3f} m/s")
+            elif bal:
+                lines.append(f"    {n}: {bal} (flight in the replay: "
+                             f"{r[n].get('flight_s', 0.0):.2f} s)")
     if "validation" in s:
         lines.append("  validation")
         lines += _checks(s["validation"])
@@ -199,6 +214,9 @@ def format_summary(s: dict[str, Any]) -> str:
                             is not None else ", robot stayed upright")
                 if r.get("tracking_rmse_rad") is not None:
                     fell += f", joint RMSE {r['tracking_rmse_rad']:.3f} rad"
+                if r.get("stabilizer"):
+                    fell += (f", free-standing with the stabilizer (IMU over the bus), "
+                             f"{r.get('steps')} footfalls, {r.get('distance_m', 0.0):.2f} m")
                 lines.append(f"    {name}: {r['stopped_reason']}, {r['cycles']} cycles at "
                              f"{r['rate_hz_achieved']:.1f} Hz, {r['overruns']} overruns, "
                              f"torque {r['final_torque']}{fell}")

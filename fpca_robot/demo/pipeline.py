@@ -6,17 +6,23 @@
 2. ``fit``: the functional-PCA model, written as ``model.npz``;
 3. ``plots``: ``spectrum.png``, ``eigenfunctions.png``, ``coefficient_plane.png``;
 4. ``synthesize``: a walk-to-jog transition (the coefficients move from a walk clip's to a
-   jog clip's over N cycles) and a stair step by key pose (``alpha = pinv(Delta) p`` with
-   ``p`` an upstairs clip's pose at the left foot's mid-stance), written as BVH;
-5. ``retarget``: both onto the robot, slowed uniformly where the velocity and torque
-   limits need it, written as trajectory ``.npz`` files;
+   jog clip's over N cycles), a stair step by key pose (``alpha = pinv(Delta) p`` with
+   ``p`` an upstairs clip's pose at the left foot's mid-stance) and a walk (a walk clip's
+   coefficients, :data:`WALK_CYCLES` cycles), written as BVH;
+5. ``retarget``: the walk with balance (``retarget --balance``: footsteps, ZMP preview
+   CoM, flat feet), the other two as before (IK feet, slowed uniformly where the velocity
+   and torque limits need it), written as trajectory ``.npz`` files. The summary says
+   plainly why those two are not balanced: the jog has flight phases (no foot on the
+   floor, which a quasi-static walk on flat feet cannot have), and the stair step needs
+   stairs under it;
 6. ``validate``: every check of :func:`fpca_robot.validation.validate.validate_trajectory`, written
-   as ``report.json``;
+   as ``report.json``; the balanced walk with the stabilizer;
 7. ``video``: a kinematic replay of each trajectory as ``.mp4`` (where offscreen rendering
    works; otherwise the summary says why not);
 8. ``stream``: each trajectory at the config's rate (125 Hz on the OP3) through the real
    ``dynamixel_sdk`` into the servo twin (emulated servos moving the MuJoCo robot), with
-   a safe start and stop; written as ``stats.json``.
+   a safe start and stop; the balanced walk on the free robot (no stand) with the
+   stabilizer reading the emulated IMU over the bus; written as ``stats.json``.
 
 Every file goes through :mod:`fpca_robot.fileio` (or the same temporary-then-rename scheme),
 so an interruption never leaves a half-written file. Ctrl-C or SIGTERM during streaming
@@ -46,7 +52,19 @@ from fpca_robot.fileio import json_ready
 __all__ = ["STEPS", "DemoError", "DemoHooks", "DemoInterrupted", "DemoOptions", "DemoState",
            "Step", "run_demo"]
 
-TRAJECTORIES = ("walk_to_jog", "stair_step")
+TRAJECTORIES = ("walk_to_jog", "stair_step", "walk")
+
+WALK_CYCLES = 4
+"""Cycles of the demo's balanced walk."""
+
+NOT_BALANCED = {
+    "walk_to_jog": "not balanced: the jog has flight phases (neither foot on the floor); a "
+                   "quasi-static walk on flat feet cannot fly, so it is not feasible on the "
+                   "free robot and is streamed with the torso on a stand",
+    "stair_step": "not balanced: a stair step needs stairs under it (this demo validates "
+                  "on a flat floor)",
+}
+"""Why a demo motion is not retargeted with balance, said in the summary."""
 
 
 # -- the steps --------------------------------------------------------------------------
@@ -135,7 +153,8 @@ def step_synthesize(state: DemoState) -> None:
     a_key, residual = syn.alpha_from_key_poses([key])
     stair = syn.motion(a_key, fps=opts.fps, cycles=opts.stair_cycles, name="stair_step")
     miss = syn.features_at(a_key, np.array([key_time]))[0] - key_feats
-    state.synthesized = {"walk_to_jog": w2j, "stair_step": stair}
+    walk = syn.motion(model.scores[iw], fps=opts.fps, cycles=WALK_CYCLES, name="walk")
+    state.synthesized = {"walk_to_jog": w2j, "stair_step": stair, "walk": walk}
     for name, motion in state.synthesized.items():
         path = state.path(f"{name}.bvh")
         write_bvh(motion, path)
@@ -150,26 +169,63 @@ def step_synthesize(state: DemoState) -> None:
                        "key_pose_residual_reduced": residual,
                        "key_pose_max_miss_deg": float(np.degrees(np.abs(miss).max())),
                        "cycles": opts.stair_cycles, "frames": stair.n_frames,
-                       "duration_s": stair.duration}}
+                       "duration_s": stair.duration},
+        "walk": {"clip": "walk_000", "alpha": model.scores[iw], "cycles": WALK_CYCLES,
+                 "frames": walk.n_frames, "duration_s": walk.duration}}
+
+
+def _flight_s(state: DemoState, traj: Any, name: str) -> float:
+    """Time with neither foot on the floor in the trajectory's kinematic replay [s]."""
+    from fpca_robot.robot.scene import prepare
+    from fpca_robot.validation.stance import frames_stance
+
+    prep = prepare(state.robot, traj, where=f"{name}.npz")
+    stance = frames_stance(prep.model, prep.qpos, prep.t)
+    if stance is None:
+        return 0.0
+    return float((~stance.any(axis=1)).sum() / prep.fps)
 
 
 def step_retarget(state: DemoState) -> None:
-    """Retarget onto the robot (IK feet, time scaling for the velocity limits)."""
+    """Retarget onto the robot: the walk with balance, the others with IK and time scaling."""
+    from fpca_robot.balance.retarget import balanced_retarget
+    from fpca_robot.errors import RetargetError
     from fpca_robot.retarget import retarget
     from fpca_robot.robot.trajectory import save_trajectory
 
     out: dict[str, Any] = {}
     for name, motion in state.synthesized.items():
-        result = retarget(motion, state.robot, method="ik", time_scale=True, smooth=True,
-                          torque_scale=True)
+        balance: Any = NOT_BALANCED.get(name)
+        result = None
+        if balance is None:
+            try:
+                result = balanced_retarget(motion, state.robot, smooth=True,
+                                           torque_scale=True)
+                info = result.corrections["balance"]
+                balance = {k: info[k] for k in ("zmp_margin_mm", "stride_scale",
+                                                "speed_m_per_s", "footfalls",
+                                                "planned_distance_m")}
+            except RetargetError as exc:
+                balance = f"not balanced: {exc}"
+        if result is None:
+            result = retarget(motion, state.robot, method="ik", time_scale=True,
+                              smooth=True, torque_scale=True)
         state.trajectories[name] = result.trajectory
         path = state.path(f"{name}.npz")
         save_trajectory(path, result.trajectory)
         state.wrote(f"{name}_trajectory", path)
         s = result.summary()
-        out[name] = {k: s[k] for k in ("frames", "fps", "duration_s", "time_scale",
-                                       "torque_time_scale", "foot_error_mm", "method")}
+        out[name] = {k: s.get(k) for k in ("frames", "fps", "duration_s", "time_scale",
+                                           "torque_time_scale", "foot_error_mm", "method")}
+        out[name]["balanced"] = isinstance(balance, dict)
+        out[name]["balance"] = balance
+        out[name]["flight_s"] = _flight_s(state, result.trajectory, name)
     state.summary["retarget"] = {"robot": state.robot.name, **out}
+
+
+def balanced(state: DemoState, name: str) -> bool:
+    """Whether trajectory ``name`` was retargeted with balance (it walks on its own)."""
+    return bool(state.summary.get("retarget", {}).get(name, {}).get("balanced"))
 
 
 def step_validate(state: DemoState) -> None:
@@ -186,7 +242,8 @@ def step_validate(state: DemoState) -> None:
             state.hooks.tick("validate", min(done[0], total), total)
 
         reports[name] = validate_trajectory(state.robot, traj, where=f"{name}.npz",
-                                            progress=progress)
+                                            progress=progress,
+                                            stabilizer=balanced(state, name))
     passed = all(r["passed"] for r in reports.values())
     state.write_json("report", "report.json",
                      {"robot": state.robot.name, "passed": passed, "trajectories": reports})

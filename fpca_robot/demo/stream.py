@@ -8,7 +8,12 @@ sync write and fast sync read, safe stop. Where the twin cannot be imported the 
 plain emulators (:class:`hw.emulator.VirtualBus`, no physics) and ``stats.json`` says so.
 A trajectory that validation found would fall (``physics_upright`` failed) is streamed with
 the twin's torso held on a stand, feet clear of the floor, as one would try it on a real
-robot; ``stats.json`` records ``harness`` per trajectory.
+robot; ``stats.json`` records ``harness`` per trajectory. A balanced walk is streamed on the
+free robot with the stabilizer: the sub-controller (OpenCR, ID 200) is on the twin's bus,
+its IMU following the simulated torso (:func:`fpca_robot.twin.imu.attach_imu`), the
+streamer reads it every cycle and corrects the goals before its guard
+(:class:`fpca_robot.balance.streaming.BusStabilizer`, foot loads from the planned
+support); ``stats.json`` adds ``stabilizer`` and the twin's ``steps`` and ``distance_m``.
 
 After each stream the servos are read back over the bus (torque and hardware error of
 every ID) so the statistics record the state the stop left them in. A Ctrl-C or SIGTERM
@@ -108,7 +113,7 @@ def _twin_figures(twin: Any) -> dict[str, Any]:
 
 
 def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
-               harness: bool = False) -> dict[str, Any]:
+               harness: bool = False, stabilize: bool = False) -> dict[str, Any]:
     """Stream one trajectory; returns its statistics (``stopped_reason`` says how it ended).
 
     Args:
@@ -118,6 +123,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         use_twin: the servos are the twin (else plain emulators).
         harness: the twin's torso is held on a stand :data:`HARNESS_LIFT_M` above the
             standing pose (it cannot fall; the feet swing clear of the floor).
+        stabilize: run the stabilizer on the IMU read over the bus (needs the twin).
     """
     from hw.bus import DynamixelBus
     from hw.ports import EmulatedPortHandler
@@ -128,7 +134,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
     realtime = opts.stream_clock == "wall"
     specs = {s.name: s for s in robot.servo_specs()}
     group = ServoGroup(specs[n] for n in robot.joint_names)
-    q = traj.q[:, group.index_of(traj.joint_names)]
+    q = traj.goals[:, group.index_of(traj.joint_names)]
     rate = float(robot.bus.rate_hz)
     config = StreamConfig(rate_hz=rate, on_stop="hold",
                           return_delay_us=int(robot.bus.return_delay_us))
@@ -141,6 +147,8 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
             hooks.stream_cycle(name, k)
 
     twin = _twin(robot, realtime, harness) if use_twin else None
+    stabilize = stabilize and twin is not None
+    extra = _stabilizer_parts(robot, group, traj, twin) if stabilize else None
     vbus = twin.bus if twin is not None else _plain_bus(robot, realtime)
     timing: dict[str, Any] = {} if realtime else {"clock": vbus.now, "sleep": vbus.advance}
     started = time.perf_counter()
@@ -150,6 +158,10 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         bus = DynamixelBus(EmulatedPortHandler(vbus, "twin" if twin else "emulator"),
                            baud=int(robot.bus.baudrate), torque_off_on_close=True)
         try:
+            if extra is not None:
+                from hw.imu import ImuReader
+
+                timing.update(imu=ImuReader(bus), correct=extra[0], imu_required=True)
             stats = Streamer(bus, group, config=config, on_cycle=on_cycle,
                              **timing).run(traj.t, q)
             if stats.final_torque.startswith("on"):
@@ -165,7 +177,29 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
                   wall_time_s=time.perf_counter() - started, servos_after=after)
     if twin is not None:
         report["twin"] = {"harness": harness, **_twin_figures(twin)}
+    report["stabilizer"] = None
+    if extra is not None and twin is not None:
+        from fpca_robot.twin.walk import walk_figures
+
+        report["stabilizer"] = extra[0].summary()
+        figures = walk_figures(twin, extra[1], traj)
+        report["twin"].update(steps=figures["steps"], distance_m=figures["distance_m"])
     return report
+
+
+def _stabilizer_parts(robot: Any, group: Any, traj: Any, twin: Any) -> tuple[Any, Any]:
+    """The IMU on the twin's bus, a foot-load recorder, and the bus stabilizer."""
+    from fpca_robot.balance import Stabilizer, stabilizer_gains
+    from fpca_robot.balance.streaming import BusStabilizer, planned_support
+    from fpca_robot.twin.imu import attach_imu
+    from fpca_robot.twin.walk import FootLoadRecorder
+
+    attach_imu(twin)
+    recorder = FootLoadRecorder(twin)
+    twin.step_hooks.append(recorder)
+    correct = BusStabilizer(robot, Stabilizer(robot, stabilizer_gains(robot)), group.names,
+                            planned_support(robot, traj))
+    return correct, recorder
 
 
 def stream_all(state: DemoState) -> None:
@@ -182,9 +216,11 @@ def stream_all(state: DemoState) -> None:
     streams: dict[str, Any] = {}
     interrupted = None
     validation = state.summary.get("validation", {})
+    retargeted = state.summary.get("retarget", {})
     for name, traj in state.trajectories.items():
         harness = "physics_upright" in validation.get(name, {}).get("hard_failures", [])
-        report = stream_one(state, name, traj, use_twin, harness)
+        stabilize = bool(retargeted.get(name, {}).get("balanced")) and not harness
+        report = stream_one(state, name, traj, use_twin, harness, stabilize)
         streams[name] = report
         if report["stopped_reason"] in ("interrupted", "terminated"):
             interrupted = report["stopped_reason"]
@@ -201,6 +237,8 @@ def stream_all(state: DemoState) -> None:
         if "twin" in r:
             entry.update({k: r["twin"][k] for k in ("harness", "fell_at_s",
                                                     "tracking_rmse_rad")})
+            entry.update({k: r["twin"][k] for k in ("steps", "distance_m") if k in r["twin"]})
+        entry["stabilizer"] = r.get("stabilizer") is not None
         brief[name] = entry
     state.summary["stream"] = brief
     if interrupted is not None:

@@ -30,7 +30,8 @@ from fpca_robot.robot.trajectory import Trajectory
 from fpca_robot.twin.imu import TwinImu, attach_imu, detach_imu
 from fpca_robot.twin.servo_twin import ServoTwin
 
-__all__ = ["FALL_TILT_DEG", "FootLoadRecorder", "Push", "make_twin", "stream_walk"]
+__all__ = ["FALL_TILT_DEG", "FootLoadRecorder", "Push", "make_twin", "stream_walk",
+           "walk_figures"]
 
 FALL_TILT_DEG = 45.0
 """Torso tilt that counts as a fall [deg] (as validation's)."""
@@ -107,7 +108,15 @@ def make_twin(robot: RobotConfig, *, harness: bool = False, harness_lift_m: floa
                      harness_lift_m=harness_lift_m)
 
 
-def _figures(twin: ServoTwin, rec: FootLoadRecorder, heading: np.ndarray) -> dict[str, Any]:
+def walk_figures(twin: ServoTwin, rec: FootLoadRecorder, traj: Trajectory) -> dict[str, Any]:
+    """What the simulated robot did while ``traj`` was streamed.
+
+    Returns:
+        ``sim_time_s``, ``fell``, ``fell_at_s``, ``upright_s`` (until the fall, or the
+        whole simulated time), ``max_tilt_deg``, ``steps`` (footfalls before any fall),
+        ``distance_m`` (pelvis travel along the trajectory's heading before any fall),
+        ``fall_rule``.
+    """
     import mujoco
 
     from fpca_robot.validation.walk import count_footfalls
@@ -121,6 +130,7 @@ def _figures(twin: ServoTwin, rec: FootLoadRecorder, heading: np.ndarray) -> dic
     weight = float(mujoco.mj_getTotalmass(twin.model)) * float(-twin.model.opt.gravity[2])
     steps = count_footfalls(loads[:stop], weight, rec.every_s) if stop > 1 else 0
     travel = pelvis[max(stop - 1, 0)] - pelvis[0] if stop else np.zeros(2)
+    heading = _heading(traj)
     return {"sim_time_s": float(twin.sim_time), "fell": fell_at is not None,
             "fell_at_s": fell_at,
             "upright_s": fell_at if fell_at is not None else float(twin.sim_time),
@@ -155,7 +165,7 @@ def stream_walk(robot: RobotConfig, traj: Trajectory, *, stabilizer: bool = True
 
     Returns:
         The streamer's statistics (``stopped_reason``, ``imu_reads``, ...) with
-        ``twin`` (:func:`_figures`: ``upright_s``, ``fell_at_s``, ``steps``,
+        ``twin`` (:func:`walk_figures`: ``upright_s``, ``fell_at_s``, ``steps``,
         ``distance_m``, ...), ``stabilizer`` (its summary, or ``None``) and
         ``foot_load`` (where the stabilizer's load weights came from).
     """
@@ -213,7 +223,7 @@ def stream_walk(robot: RobotConfig, traj: Trajectory, *, stabilizer: bool = True
         bus.close()
     report: dict[str, Any] = stats.to_dict()
     report["rate_hz"] = rate
-    report["twin"] = _figures(tw, rec, _heading(traj))
+    report["twin"] = walk_figures(tw, rec, traj)
     report["stabilizer"] = corr.summary() if corr is not None else None
     report["imu_updates"] = hook.updates if hook is not None else 0
     report["harness"] = tw.harnessed

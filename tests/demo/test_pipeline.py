@@ -79,8 +79,8 @@ def test_every_listed_file_exists_and_is_valid(demo: tuple[Path, dict[str, Any]]
     out, summary = demo
     files = summary["files"]
     expected = {"model", "spectrum", "eigenfunctions", "coefficient_plane", "walk_to_jog_bvh",
-                "stair_step_bvh", "walk_to_jog_trajectory", "stair_step_trajectory", "report",
-                "stats", "summary"}
+                "stair_step_bvh", "walk_bvh", "walk_to_jog_trajectory", "stair_step_trajectory",
+                "walk_trajectory", "report", "stats", "summary"}
     assert set(files) == expected
     for rel in files.values():
         check_file(out, rel)
@@ -95,7 +95,7 @@ def test_report_json_holds_a_validation_per_trajectory(demo: tuple[Path, dict[st
     out, summary = demo
     report = json.loads((out / "report.json").read_text())
     assert set(report) == REPORT_KEYS
-    assert set(report["trajectories"]) == {"walk_to_jog", "stair_step"}
+    assert set(report["trajectories"]) == {"walk_to_jog", "stair_step", "walk"}
     for name, rep in report["trajectories"].items():
         assert VALIDATE_KEYS <= set(rep)
         names = {c["name"] for c in rep["checks"]}
@@ -128,6 +128,27 @@ def test_stats_json_says_how_each_stream_ended(demo: tuple[Path, dict[str, Any]]
         twin = rep["twin"]
         assert twin["tracking_rmse_rad"] is not None and twin["tracking_rmse_rad"] < 0.5
         assert twin["sim_time_s"] > 1.0
+
+
+def test_balanced_walk_walks_free_standing_with_the_stabilizer_on_the_bus(
+        demo: tuple[Path, dict[str, Any]]) -> None:
+    out, summary = demo
+    retarget = summary["retarget"]
+    assert retarget["walk"]["balanced"] and retarget["walk"]["balance"]["footfalls"] >= 6
+    # what cannot be balanced is said plainly
+    assert not retarget["walk_to_jog"]["balanced"]
+    assert retarget["walk_to_jog"]["balance"].startswith("not balanced: the jog has flight")
+    assert retarget["walk_to_jog"]["flight_s"] > 0.0
+    report = json.loads((out / "report.json").read_text())["trajectories"]["walk"]
+    assert report["passed"] and report["physics"]["stabilizer"] is True
+    rep = json.loads((out / "stats.json").read_text())["trajectories"]["walk"]
+    assert rep["stopped_reason"] == "completed"
+    assert rep["twin"]["harness"] is False and rep["twin"]["fell"] is False
+    assert rep["twin"]["steps"] >= 6 and rep["twin"]["distance_m"] > 0.3
+    assert rep["imu_failures"] == 0 and rep["imu_reads"] == rep["cycles"]
+    assert rep["stabilizer"]["fresh_imu_cycles"] >= rep["cycles"] - 1
+    assert rep["limit_violations_sent"] == 0
+    assert summary["stream"]["walk"]["stabilizer"] is True
 
 
 def test_transition_runs_from_the_walk_to_the_jog(demo: tuple[Path, dict[str, Any]]) -> None:
