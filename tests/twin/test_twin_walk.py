@@ -156,3 +156,18 @@ def test_unplugged_imu_stops_the_stabilized_walk_safely(robot: RobotConfig,
     assert r["limit_violations_sent"] == 0
     assert not r["twin"]["fell"]
     assert r["twin"]["sim_time_s"] < 3.0
+
+
+def test_thirty_seconds_free_standing_through_the_twin(robot: RobotConfig,
+                                                        walk: Trajectory) -> None:
+    """The issue's Done-when: 30 s of a repeated walk at 125 Hz, IMU over the bus (the one
+    long test here, 20-45 s of wall time on two cores; benchmarks/bench_twin_walk.py measures
+    the built-in and a synthesized walk over 36-43 s)."""
+    r = stream_walk(robot, walk, stabilizer=True, loops=4)
+    tw = r["twin"]
+    assert r["stopped_reason"] == "completed", r["stop_detail"]
+    assert not tw["fell"] and tw["upright_s"] >= 30.0, tw
+    assert tw["steps"] >= 16
+    assert tw["distance_m"] >= 0.8 * r["planned_distance_m"]
+    assert r["imu_failures"] == 0 and r["imu_reads"] == r["cycles"] >= 30 * 125
+    assert r["limit_violations_sent"] == 0
