@@ -128,8 +128,9 @@ def _run_twin(args: argparse.Namespace) -> int:
 
     def _ready(path: str, twin: ServoTwin) -> None:
         print(path, flush=True)
-        print(f"mock-bus: servo twin of {robot.name}, {robot.n_joints} servos at {baud} bit/s "
-              f"on {path}, physics in real time; Ctrl-C to stop", file=sys.stderr, flush=True)
+        print(f"mock-bus: servo twin of {robot.name}, {robot.n_joints} servos and the IMU "
+              f"(ID 200) at {baud} bit/s on {path}, physics in real time; Ctrl-C to stop",
+              file=sys.stderr, flush=True)
 
     with _stop_on_signal() as stop:
         serve_twin(robot.joint_names, [j.id for j in robot.joints],
@@ -137,7 +138,7 @@ def _run_twin(args: argparse.Namespace) -> int:
                    direction=[j.direction for j in robot.joints],
                    servo_model=[j.model for j in robot.joints], scene=robot.scene_path,
                    initial_q=robot.standing_q(), baud=baud, wire_model=args.wire_model,
-                   on_ready=_ready, stop=stop)
+                   on_ready=_ready, stop=stop, imu=True)
     return 0
 
 

@@ -377,7 +377,8 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
                scene: str | Path | None = None, initial_q: ArrayLike | None = None,
                baud: int = 2_000_000, wire_model: bool = False, harness: bool = False,
                on_ready: Callable[[str, ServoTwin], None] | None = None,
-               stop: threading.Event | None = None, poll_s: float = 0.2) -> ServoTwin:
+               stop: threading.Event | None = None, poll_s: float = 0.2,
+               imu: bool = False) -> ServoTwin:
     """Serve a real-time servo twin on a pseudo-terminal until ``stop`` is set.
 
     Args:
@@ -394,6 +395,8 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
         on_ready: called with the pty path (``/dev/pts/N``) and the twin once serving.
         stop: event that ends serving; ``None`` serves until KeyboardInterrupt.
         poll_s: interval of the checks of ``stop`` and of the bridge [s].
+        imu: put the sub-controller (OpenCR, ID 200) on the bus, its IMU following the
+            simulated torso (:func:`fpca_robot.twin.imu.attach_imu`).
 
     Returns:
         The twin, stopped (its state and recorder can still be read).
@@ -406,6 +409,10 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
     twin = ServoTwin(joint_names, servo_ids, offset_rad=offset_rad, direction=direction,
                      servo_model=servo_model, scene=scene, initial_q=initial_q, realtime=True,
                      baud=baud, wire_model=wire_model, harness=harness, record_every_s=None)
+    if imu:
+        from fpca_robot.twin.imu import attach_imu
+
+        attach_imu(twin)
     done = stop if stop is not None else threading.Event()
     bridge = PtyBridge(twin.bus)
     try:

@@ -171,3 +171,36 @@ def test_thirty_seconds_free_standing_through_the_twin(robot: RobotConfig,
     assert tw["distance_m"] >= 0.8 * r["planned_distance_m"]
     assert r["imu_failures"] == 0 and r["imu_reads"] == r["cycles"] >= 30 * 125
     assert r["limit_violations_sent"] == 0
+
+
+def test_served_twin_has_the_imu_on_its_pty(robot: RobotConfig) -> None:
+    import threading
+
+    import dynamixel_sdk as sdk
+
+    from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
+    from hw.opencr import MODEL_NUMBER
+
+    ready, stop = threading.Event(), threading.Event()
+    info: dict[str, object] = {}
+
+    def on_ready(path: str, twin: ServoTwin) -> None:
+        info["path"] = path
+        ready.set()
+
+    server = threading.Thread(target=serve_twin, args=(robot.joint_names,
+                                                       [j.id for j in robot.joints]),
+                              kwargs={"initial_q": robot.standing_q(), "on_ready": on_ready,
+                                      "stop": stop, "poll_s": 0.05, "imu": True},
+                              daemon=True)
+    server.start()
+    try:
+        assert ready.wait(10.0)
+        port = sdk.PortHandler(str(info["path"]))
+        assert port.openPort() and port.setBaudRate(2_000_000)
+        model, result, _ = sdk.PacketHandler(2.0).ping(port, 200)
+        port.closePort()
+        assert result == sdk.COMM_SUCCESS and model == MODEL_NUMBER
+    finally:
+        stop.set()
+        server.join(10.0)
