@@ -24,6 +24,7 @@ Units: SI (rad, rad/s, m/s^2).
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -54,6 +55,20 @@ class TwinOpenCr(OpenCrEmulator):
     def __init__(self, twin: ServoTwin, servo_id: int = OPENCR_ID):
         super().__init__(servo_id)
         self._twin = twin
+
+    # The bus would hand the device its lock; the twin's physics steps (which set the IMU)
+    # run under the twin's lock, which the real-time thread takes after the bus's, so
+    # taking the bus's lock here would invert the order and deadlock. The registers are
+    # written in one ``struct.pack_into`` call, atomic under the GIL, so no reader sees
+    # half an update without it.
+    @property
+    def lock(self) -> AbstractContextManager[object]:
+        """No lock of its own (see above)."""
+        return nullcontext()
+
+    @lock.setter
+    def lock(self, value: AbstractContextManager[object]) -> None:
+        del value
 
     def touch(self, now: float) -> None:
         """A packet arrived at bus time ``now`` [s]: step the physics to it."""

@@ -198,9 +198,16 @@ def test_served_twin_has_the_imu_on_its_pty(robot: RobotConfig) -> None:
         assert ready.wait(10.0)
         port = sdk.PortHandler(str(info["path"]))
         assert port.openPort() and port.setBaudRate(2_000_000)
-        model, result, _ = sdk.PacketHandler(2.0).ping(port, 200)
-        port.closePort()
+        packet = sdk.PacketHandler(2.0)
+        model, result, _ = packet.ping(port, 200)
         assert result == sdk.COMM_SUCCESS and model == MODEL_NUMBER
+        # servo and IMU reads while the physics thread runs (the IMU is set inside the
+        # physics step: no lock-order deadlock between the bus and the twin)
+        sid = robot.joints[0].id
+        for _ in range(300):
+            assert packet.read4ByteTxRx(port, sid, 132)[1] == sdk.COMM_SUCCESS
+            assert packet.readTxRx(port, 200, 32, 18)[1] == sdk.COMM_SUCCESS
+        port.closePort()
     finally:
         stop.set()
         server.join(10.0)
