@@ -43,7 +43,7 @@ files in the output folder:
 
 The synthesized walk is retargeted with balance (--balance), validated with the
 stabilizer and streamed on the free robot (no stand) with the stabilizer reading the
-emulated IMU (OpenCR, ID 200) over the bus. The walk-to-jog is not balanced: the jog has
+emulated IMU (OpenCR, ID 200) over the bus, always on the emulated clock (lockstep). The walk-to-jog is not balanced: the jog has
 flight phases, which a quasi-static walk on flat feet cannot have; the stair step needs
 stairs under it. A trajectory that validation says would fall is streamed with the twin's
 torso on a stand.
@@ -215,6 +215,8 @@ def format_summary(s: dict[str, Any]) -> str:
                 if r.get("tracking_rmse_rad") is not None:
                     fell += f", joint RMSE {r['tracking_rmse_rad']:.3f} rad"
                 if r.get("stabilizer"):
+                    if r.get("clock") != st["clock"]:
+                        fell += f", on the {r.get('clock')} clock (lockstep)"
                     fell += (f", free-standing with the stabilizer (IMU over the bus), "
                              f"{r.get('steps')} footfalls, {r.get('distance_m', 0.0):.2f} m")
                 lines.append(f"    {name}: {r['stopped_reason']}, {r['cycles']} cycles at "

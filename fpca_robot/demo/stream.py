@@ -14,6 +14,9 @@ its IMU following the simulated torso (:func:`fpca_robot.twin.imu.attach_imu`), 
 streamer reads it every cycle and corrects the goals before its guard
 (:class:`fpca_robot.balance.streaming.BusStabilizer`, foot loads from the planned
 support); ``stats.json`` adds ``stabilizer`` and the twin's ``steps`` and ``distance_m``.
+It always runs on the emulated clock (lockstep), whatever ``--stream-clock`` says: a
+real-time twin that falls behind the wall clock drops physics, which a free robot does not
+survive; each stream's ``clock`` says which it ran on.
 
 After each stream the servos are read back over the bus (torque and hardware error of
 every ID) so the statistics record the state the stop left them in. A Ctrl-C or SIGTERM
@@ -131,7 +134,11 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
     from hw.units import ServoGroup
 
     robot, opts, hooks = state.robot, state.options, state.hooks
-    realtime = opts.stream_clock == "wall"
+    # A free-standing walk runs in lockstep whatever the clock option: a real-time twin
+    # that cannot keep up (a loaded machine) drops physics backlog, which a robot on a
+    # stand shrugs off but a robot on its own feet does not (measured: it fell in the
+    # safe start at 77 Hz achieved on two busy cores).
+    realtime = opts.stream_clock == "wall" and not (stabilize and use_twin)
     specs = {s.name: s for s in robot.servo_specs()}
     group = ServoGroup(specs[n] for n in robot.joint_names)
     q = traj.goals[:, group.index_of(traj.joint_names)]
@@ -174,6 +181,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
             twin.__exit__(None, None, None)
     report: dict[str, Any] = stats.to_dict()
     report.update(trajectory=f"{name}.npz", frames=traj.n_frames, duration_s=span,
+                  clock="wall" if realtime else "emulated",
                   wall_time_s=time.perf_counter() - started, servos_after=after)
     if twin is not None:
         report["twin"] = {"harness": harness, **_twin_figures(twin)}
@@ -233,7 +241,8 @@ def stream_all(state: DemoState) -> None:
                              "rate_hz": data["rate_hz"]}
     for name, r in streams.items():
         entry = {k: r.get(k) for k in ("stopped_reason", "stop_detail", "cycles",
-                                       "rate_hz_achieved", "overruns", "final_torque")}
+                                       "rate_hz_achieved", "overruns", "final_torque",
+                                       "clock")}
         if "twin" in r:
             entry.update({k: r["twin"][k] for k in ("harness", "fell_at_s",
                                                     "tracking_rmse_rad")})
