@@ -34,9 +34,10 @@ class StopReason(_Named):
     """Why a stream stopped (``stopped_reason`` in the statistics; the values are the JSON's).
 
     ``COMPLETED``, ``INTERRUPTED`` (Ctrl-C), ``TERMINATED`` (SIGTERM), ``STOP_COMMAND`` (a
-    ``stop`` command of a live session) and ``DURATION`` (a live session's time is up) are
-    clean stops, after which the configured ``on_stop`` applies; after every other (a
-    fault) torque goes off.
+    ``stop`` command of a live session), ``DURATION`` (a live session's time is up) and
+    ``IMU_LOST`` (the stabilizer's IMU stopped answering: not a servo fault, the servos can
+    hold the robot where it stands) are clean stops, after which the configured ``on_stop``
+    applies; after every other (a fault) torque goes off.
     """
 
     COMPLETED = "completed"
@@ -44,6 +45,7 @@ class StopReason(_Named):
     TERMINATED = "terminated"
     STOP_COMMAND = "stop_command"
     DURATION = "duration"
+    IMU_LOST = "imu_lost"
     HARDWARE_ERROR = "hardware_error"
     READ_FAILURES = "read_failures"
     PORT_LOST = "port_lost"
@@ -54,7 +56,7 @@ class StopReason(_Named):
     def clean(self) -> bool:
         """Whether this is a clean stop (completion or a request), not a fault."""
         return self in (StopReason.COMPLETED, StopReason.INTERRUPTED, StopReason.TERMINATED,
-                        StopReason.STOP_COMMAND, StopReason.DURATION)
+                        StopReason.STOP_COMMAND, StopReason.DURATION, StopReason.IMU_LOST)
 
     @property
     def interruption(self) -> bool:

@@ -31,9 +31,15 @@ from hw.safety import SafetyGuard
 from hw.stream_types import StopReason, StreamConfig, StreamStats, TorqueState, minimum_jerk
 from hw.units import ServoGroup, rad_per_tick
 
-__all__ = ["StopReason", "StreamConfig", "StreamStats", "Streamer", "TorqueState", "minimum_jerk"]
+__all__ = ["GoalCorrection", "StopReason", "StreamConfig", "StreamStats", "Streamer",
+           "TorqueState", "minimum_jerk"]
 
 _log = logging.getLogger(__name__)
+
+#: ``(trajectory time [s] or None during the safe start, goal [rad] (J,), latest IMU
+#: reading or None when the last read failed) -> goal [rad] (J,)``.
+GoalCorrection = Callable[[float | None, NDArray[np.float64], ImuSample | None],
+                          NDArray[np.float64]]
 
 
 class _StopError(Exception):
@@ -58,6 +64,11 @@ class Streamer:
         imu: read the sub-controller's IMU every cycle, after the positions (a failed IMU
             read is counted in ``imu_failures`` and does not stop the stream); the latest
             reading is :attr:`last_imu`.
+        correct: called every cycle with the trajectory time, the planned goal and the
+            latest IMU reading (``None`` after a failed read); its goal goes to the
+            servos through the same safety guard (a closed-loop controller).
+        imu_required: stop (``imu_lost``, then ``on_stop``) after ``max_read_failures``
+            IMU reads in a row failed, instead of carrying on.
     """
 
     def __init__(self, bus: DynamixelBus, group: ServoGroup, *,
@@ -65,7 +76,8 @@ class Streamer:
                  clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep,
                  on_cycle: Callable[[int], None] | None = None, handle_signals: bool = True,
-                 imu: ImuReader | None = None):
+                 imu: ImuReader | None = None, correct: GoalCorrection | None = None,
+                 imu_required: bool = False):
         self.bus, self.group = bus, group
         self.config = config or StreamConfig()
         self.period = 1.0 / self.config.rate_hz
@@ -74,6 +86,9 @@ class Streamer:
         self.handle_signals = handle_signals
         self.imu = imu
         self.last_imu: ImuSample | None = None
+        self.correct, self.imu_required = correct, imu_required
+        self._imu_fresh = False
+        self._imu_misses = 0
         self._stop_request: StopReason | None = None
         self._last_warn = -math.inf
         self._last_step = np.zeros(len(group), dtype=np.int64)
@@ -143,13 +158,17 @@ class Streamer:
         t_list = tt.tolist()
         played = self.config.loops * span
 
-        def source(u: float) -> NDArray[np.float64]:
-            return self._interp(t_list, qq, t_list[0] + (u % span if u < played else span))
+        def trajectory_time(u: float) -> float:
+            return t_list[0] + (u % span if u < played else span)
 
-        return self.run_source(qq[0], source, played)
+        def source(u: float) -> NDArray[np.float64]:
+            return self._interp(t_list, qq, trajectory_time(u))
+
+        return self.run_source(qq[0], source, played, trajectory_time=trajectory_time)
 
     def run_source(self, first: ArrayLike, source: Callable[[float], ArrayLike],
-                   duration: float) -> StreamStats:
+                   duration: float, *,
+                   trajectory_time: Callable[[float], float] | None = None) -> StreamStats:
         """Stream goals computed cycle by cycle by ``source``; return what happened.
 
         The safe start moves from the present pose to ``first``; then every cycle's goal is
@@ -162,6 +181,8 @@ class Streamer:
             source: ``u -> goal`` [rad], shape (J,), columns in the group's order; called
                 once per cycle, so it must be quick (it runs inside the cycle's deadline).
             duration: the source's duration [s] after the safe start.
+            trajectory_time: ``u ->`` the time the :attr:`correct` controller is told
+                (the trajectory's own time, looped); ``u`` itself when ``None``.
 
         Returns / Raises: as :meth:`run`.
         """
@@ -194,9 +215,17 @@ class Streamer:
         total = t_start + duration
 
         def plan(tau: float) -> NDArray[np.float64]:
+            traj_t: float | None = None
             if tau < t_start:
-                return start_q + (q0 - start_q) * minimum_jerk(tau / t_start)
-            return np.asarray(source(min(tau, total) - t_start), dtype=np.float64)
+                goal = start_q + (q0 - start_q) * minimum_jerk(tau / t_start)
+            else:
+                u = min(tau, total) - t_start
+                goal = np.asarray(source(u), dtype=np.float64)
+                traj_t = trajectory_time(u) if trajectory_time is not None else u
+            if self.correct is None:
+                return goal
+            imu = self.last_imu if self._imu_fresh else None
+            return np.asarray(self.correct(traj_t, goal, imu), dtype=np.float64)
 
         last_goal = hold
         with self._signals():
@@ -314,8 +343,14 @@ class Streamer:
         try:
             self.last_imu = self.imu.read()
             stats.imu_reads += 1
-        except BusTimeoutError:
+            self._imu_fresh, self._imu_misses = True, 0
+        except BusTimeoutError as exc:
             stats.imu_failures += 1
+            self._imu_fresh = False
+            self._imu_misses += 1
+            if self.imu_required and self._imu_misses >= self.config.max_read_failures:
+                raise _StopError(StopReason.IMU_LOST, f"{self._imu_misses} IMU reads in a "
+                                 f"row failed (ID {self.imu.servo_id}): {exc}") from exc
 
     def _torque_off_quietly(self) -> None:
         """Torque off on every servo after an unexpected error (best effort)."""

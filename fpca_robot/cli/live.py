@@ -97,7 +97,7 @@ def run_live_command(args: argparse.Namespace) -> int:
     from fpca_robot.robot import load_robot
     from hw.bus import DynamixelBus
     from hw.ports import EmulatedPortHandler
-    from hw.streamer import StreamConfig, Streamer
+    from hw.streamer import StreamConfig, Streamer, TorqueState
     from hw.units import ServoGroup
 
     emulated = args.clock == "emulated"
@@ -149,7 +149,7 @@ def run_live_command(args: argparse.Namespace) -> int:
             try:
                 streamer = Streamer(bus, group, config=config, **timing)
                 report = run_live(streamer, synth, args.duration)
-                if str(report["final_torque"]).startswith("on"):
+                if TorqueState(report["final_torque"]).on:
                     bus.torque_off_on_close = False
             finally:
                 bus.close()

@@ -131,6 +131,7 @@ def _run_twin(args: argparse.Namespace) -> int:
                           "stopped by the simulation")
     from fpca_robot.cli.mock_faults import apply_faults
     from fpca_robot.robot import load_robot
+    from fpca_robot.twin.imu import attach_imu
     from fpca_robot.twin.servo_twin import ServoTwin, serve_twin
 
     robot = load_robot(args.robot, calibration=args.calibration, beside=True)
@@ -139,8 +140,9 @@ def _run_twin(args: argparse.Namespace) -> int:
     def _ready(path: str, twin: ServoTwin) -> None:
         apply_faults(twin.bus, args)
         print(path, flush=True)
-        print(f"mock-bus: servo twin of {robot.name}, {robot.n_joints} servos at {baud} bit/s "
-              f"on {path}, physics in real time; Ctrl-C to stop", file=sys.stderr, flush=True)
+        print(f"mock-bus: servo twin of {robot.name}, {robot.n_joints} servos and the IMU "
+              f"(ID 200) at {baud} bit/s on {path}, physics in real time; Ctrl-C to stop",
+              file=sys.stderr, flush=True)
 
     with _stop_on_signal() as stop:
         serve_twin(robot.joint_names, [j.id for j in robot.joints],
@@ -148,7 +150,7 @@ def _run_twin(args: argparse.Namespace) -> int:
                    direction=[j.direction for j in robot.joints],
                    servo_model=[j.model for j in robot.joints], scene=robot.scene_path,
                    initial_q=robot.standing_q(), baud=baud, wire_model=args.wire_model,
-                   on_ready=_ready, stop=stop)
+                   on_ready=_ready, stop=stop, setup=attach_imu)
     return 0
 
 

@@ -104,6 +104,9 @@ class ServoTwin:
         start_time: bus time at which the simulation started [s].
         idle_step_s: in real time, the longest wall time between two catch-ups of the
             physics when no packet arrives [s].
+        step_hooks: called (no arguments) after every physics step, e.g. the emulated
+            IMU (:func:`fpca_robot.twin.imu.attach_imu`).
+        torso_body: body index of the torso; root_qpos: ``data.qpos`` index of the root.
 
     Raises:
         BusError: bad arrays, or a scene whose joints or actuators do not match.
@@ -150,6 +153,8 @@ class ServoTwin:
         self._dadr = self.dof_indices = built.dof_indices
         self._act = self.actuator_ids = built.actuator_ids
         self._root_adr, self._torso = built.root_qpos, built.torso_body
+        self.torso_body, self.root_qpos = int(built.torso_body), int(built.root_qpos)
+        self.step_hooks: list[Callable[[], None]] = []
         self._kp = self.model.actuator_gainprm[self._act, 0].copy()
         self._kv = -self.model.actuator_biasprm[self._act, 2].copy()
         self._fmax = np.abs(self.model.actuator_forcerange[self._act]).max(axis=1)
@@ -247,10 +252,12 @@ class ServoTwin:
                 self._time_slip += lag - 0.25
                 target = self.steps + round(0.25 / self.dt)
             self._apply_servo_commands()
-            mj_step, m, d = self._mj.mj_step, self.model, self.data
+            mj_step, m, d, hooks = self._mj.mj_step, self.model, self.data, self.step_hooks
             while self.steps < target:
                 mj_step(m, d)
                 self.steps += 1
+                for hook in hooks:
+                    hook()
                 self._check_overload()
                 self._record()
             self._snapshot()
@@ -375,7 +382,8 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
                scene: str | Path | None = None, initial_q: ArrayLike | None = None,
                baud: int = 2_000_000, wire_model: bool = True, harness: bool = False,
                on_ready: Callable[[str, ServoTwin], None] | None = None,
-               stop: threading.Event | None = None, poll_s: float = 0.2) -> ServoTwin:
+               stop: threading.Event | None = None, poll_s: float = 0.2,
+               setup: Callable[[ServoTwin], object] | None = None) -> ServoTwin:
     """Serve a real-time servo twin on a pseudo-terminal until ``stop`` is set.
 
     Args:
@@ -392,6 +400,9 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
         on_ready: called with the pty path (``/dev/pts/N``) and the twin once serving.
         stop: event that ends serving; ``None`` serves until KeyboardInterrupt.
         poll_s: interval of the checks of ``stop`` and of the bridge [s].
+        setup: called with the twin before it serves, e.g.
+            :func:`fpca_robot.twin.imu.attach_imu` to put the sub-controller (OpenCR, ID
+            200) on the bus, its IMU following the simulated torso.
 
     Returns:
         The twin, stopped (its state and recorder can still be read).
@@ -404,6 +415,8 @@ def serve_twin(joint_names: Sequence[str], servo_ids: Sequence[int], *,
     twin = ServoTwin(joint_names, servo_ids, offset_rad=offset_rad, direction=direction,
                      servo_model=servo_model, scene=scene, initial_q=initial_q, realtime=True,
                      baud=baud, wire_model=wire_model, harness=harness, record_every_s=None)
+    if setup is not None:
+        setup(twin)
     done = stop if stop is not None else threading.Event()
     bridge = PtyBridge(twin.bus)
     try:

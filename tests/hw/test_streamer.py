@@ -388,7 +388,7 @@ def test_stop_reasons_and_torque_states_keep_their_json_values() -> None:
         "port_lost: torque on (holding)"
     assert StreamStats(rate_hz_target=1.0).to_dict()["stopped_reason"] == ""
     assert [r.value for r in StopReason if r.clean] == ["completed", "interrupted", "terminated",
-                                                       "stop_command", "duration"]
+                                                       "stop_command", "duration", "imu_lost"]
     assert TorqueState.HOLDING.on and not TorqueState.UNKNOWN.on
     assert StopReason("terminated").interruption and not StopReason.SAFETY.interruption
 
