@@ -53,14 +53,9 @@ def _servos(robot: Any, emulated: bool, twin: bool) -> tuple[Any, Any]:
 
     specs = robot.servo_specs()
     if twin:
-        from fpca_robot.twin.servo_twin import ServoTwin
+        from fpca_robot.twin.walk import make_twin
 
-        t = ServoTwin(robot.joint_names, [s.servo_id for s in specs],
-                      offset_rad=[s.offset_rad for s in specs],
-                      direction=[s.direction for s in specs],
-                      servo_model=[s.model for s in specs], scene=robot.scene_path,
-                      initial_q=robot.standing_q(), realtime=not emulated,
-                      baud=int(robot.bus.baudrate), wire_model=True)
+        t = make_twin(robot, realtime=not emulated)
         return t.bus, t
     group = ServoGroup(specs)
     standing = group.rad_to_ticks(np.clip(robot.standing_q(), group.min_rad, group.max_rad))

@@ -58,15 +58,9 @@ def _plain_bus(robot: Any, realtime: bool) -> Any:
 
 
 def _twin(robot: Any, realtime: bool, harness: bool) -> Any:
-    from fpca_robot.twin.servo_twin import ServoTwin
+    from fpca_robot.twin.walk import make_twin
 
-    specs = robot.servo_specs()
-    return ServoTwin(robot.joint_names, [s.servo_id for s in specs],
-                     offset_rad=[s.offset_rad for s in specs],
-                     direction=[s.direction for s in specs],
-                     servo_model=[s.model for s in specs], scene=robot.scene_path,
-                     initial_q=robot.standing_q(), realtime=realtime,
-                     baud=int(robot.bus.baudrate), wire_model=True, harness=harness,
+    return make_twin(robot, harness=harness, realtime=realtime,
                      harness_lift_m=HARNESS_LIFT_M if harness else 0.0)
 
 
