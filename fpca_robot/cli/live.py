@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fpca_robot.cli.common import baud_rate, parse_floats, warnings_as_lines
+from fpca_robot.cli.common import baud_rate, exit_status, parse_floats, warnings_as_lines
 
 __all__ = ["register", "run_live_command"]
 
@@ -35,10 +35,6 @@ starts when the safe start (a minimum-jerk move from the present pose) ends. A b
 command is refused with a line on standard error and the robot goes on. Exit status:
 0 after --duration or a stop command, 2 bad input or a fault, 130 interrupted.
 """
-
-_EXIT = {"completed": 0, "duration": 0, "stop_command": 0, "interrupted": 130,
-         "terminated": 130}
-
 
 def _say(text: str) -> None:
     print(f"fpca-robot live: {text}", file=sys.stderr, flush=True)
@@ -174,7 +170,7 @@ def run_live_command(args: argparse.Namespace) -> int:
               f"us, {applied} commands applied, {len(report['commands']) - applied} refused, "
               f"{report['limit_violations_sent']} limit violations sent; torque "
               f"{report['final_torque']}")
-    code = _EXIT.get(str(report["stopped_reason"]), 2)
+    code = exit_status(report["stopped_reason"])
     if code == 2:
         _say(f"error: stopped ({report['stopped_reason']}): {report['stop_detail']}")
     return code

@@ -20,6 +20,7 @@ import numpy as np
 from fpca_robot.cli.common import (
     add_calibration_option,
     baud_rate,
+    exit_status,
     int_at_least,
     warnings_as_lines,
 )
@@ -130,7 +131,7 @@ def run_play(args: argparse.Namespace) -> int:
     from fpca_robot.fileio import atomic_write, check_destination
     from hw.bus import DynamixelBus
     from hw.imu import ImuReader
-    from hw.streamer import StopReason, StreamConfig, Streamer
+    from hw.streamer import StreamConfig, Streamer
 
     robot, group, traj, q = _stream_inputs(args)
     if args.stats_json is not None:  # found out now, not after the stream
@@ -178,9 +179,7 @@ def run_play(args: argparse.Namespace) -> int:
               f"{stats.overruns} overruns, {stats.read_failures} read failures, "
               f"{stats.limit_violations_sent} limit violations sent; torque "
               f"{stats.final_torque}")
-    reason = stats.stopped_reason
-    code = 0 if reason is StopReason.COMPLETED else (
-        130 if reason is not None and reason.interruption else 2)
+    code = exit_status(stats.stopped_reason)
     if code == 2:
         print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
               file=sys.stderr)
