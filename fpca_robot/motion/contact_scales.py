@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.motion.contacts import ContactInputError, ContactParams
+from fpca_robot.motion.stride_dips import DIP_FRACTION
 
 __all__ = ["MIN_LEG_M", "ContactScales", "ScaleRules", "contact_scales", "leg_length"]
 
@@ -61,6 +62,9 @@ class ScaleRules:
             lengths at the clip's fast speed (its 90th percentile).
         max_min_stance_s: upper bound of the shortest stance [s].
         min_swing_s: shorter swing gaps inside a stance are filled [s].
+        dip_fraction: along a guessed path, a foot at a local minimum of its speed
+            under this share of the travel speed is in stance whatever the speed
+            thresholds (:mod:`fpca_robot.motion.stride_dips`; < 1).
     """
 
     froude_on: float = 0.17
@@ -71,6 +75,7 @@ class ScaleRules:
     stance_travel: float = 0.25
     max_min_stance_s: float = 0.1
     min_swing_s: float = 0.05
+    dip_fraction: float = DIP_FRACTION
 
     def __post_init__(self) -> None:
         for key, value in vars(self).items():
@@ -80,6 +85,9 @@ class ScaleRules:
         if self.hysteresis < 1:
             raise ContactInputError(f"scale rule hysteresis = {self.hysteresis!r}: "
                                     "expected >= 1 (off thresholds above on thresholds)")
+        if self.dip_fraction >= 1:
+            raise ContactInputError(f"scale rule dip_fraction = {self.dip_fraction!r}: "
+                                    "expected < 1 (a share of the travel speed)")
 
 
 class ContactScales(NamedTuple):

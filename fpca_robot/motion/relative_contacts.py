@@ -55,6 +55,7 @@ from fpca_robot.motion.contact_scales import (
 )
 from fpca_robot.motion.contacts import ContactInputError, ContactParams, detect_foot_contacts, runs
 from fpca_robot.motion.root import lowest_point_root
+from fpca_robot.motion.stride_dips import DIP_FROUDE, dip_speed_scales
 
 __all__ = [
     "MAX_FLIGHT_S",
@@ -234,18 +235,36 @@ def _thresholds(rel: FloatArray, fps: float, up: int, params: ContactParams | No
     return sc.params, sc.speed_scale
 
 
+def _dip(params: ContactParams | None, rules: ScaleRules | None) -> float | None:
+    """The stride-dip share of the scaled thresholds; ``None`` for fixed ones."""
+    return None if params is not None else (rules or ScaleRules()).dip_fraction
+
+
 def _detect(rel: FloatArray, path: FloatArray, fps: float, up: int, th: Thresholds,
-            *, horizontal: bool) -> BoolArray:
-    """Stance per foot of ``rel`` moved along ``path``; heights zeroed if ``horizontal``."""
+            *, horizontal: bool, dip: float | None = None) -> BoolArray:
+    """Stance per foot of ``rel`` moved along ``path``; heights zeroed if ``horizontal``.
+
+    With ``dip`` (a share of the travel speed), every stride dip of a foot's speed along
+    the path (:mod:`fpca_robot.motion.stride_dips`) counts as still where the body moves
+    too fast to walk (:data:`fpca_robot.motion.stride_dips.DIP_FROUDE`); walks keep the
+    thresholds.
+    """
     world = rel + path[:, None, None, :]
     if horizontal:
         world[..., up] = 0.0
-    stance = np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
-                                            params=th[0], speed_scale=th[1]).stance
-                       for f in range(world.shape[1])], axis=1)
     horiz = [k for k in range(3) if k != up]
     speed = np.linalg.norm(np.gradient(path[:, horiz], axis=0), axis=1) * fps
-    may_fly = speed >= np.sqrt(RUN_FROUDE * GRAVITY * leg_length(rel, up))
+    length = leg_length(rel, up)
+    may_fly = speed >= np.sqrt(RUN_FROUDE * GRAVITY * length)
+    base = np.ones(len(rel)) if th[1] is None else np.asarray(th[1], dtype=np.float64)
+    scales = np.repeat(base[:, None], world.shape[1], axis=1)
+    if dip is not None:
+        running = speed >= np.sqrt(DIP_FROUDE * GRAVITY * length)
+        scales = dip_speed_scales(world, rel, np.where(running, speed, 0.0), fps, th[0],
+                                  th[1], up=up, fraction=dip)
+    stance = np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
+                                            params=th[0], speed_scale=scales[:, f]).stance
+                       for f in range(world.shape[1])], axis=1)
     trimmed = _trim_edges(stance, still_speed(world, fps, th[1]), th[0])
     # below the walk-run transition no trimmed frame may leave the body without support
     keep = ~trimmed.any(axis=1) & stance.any(axis=1) & ~may_fly
@@ -283,7 +302,7 @@ def _trim_edges(stance: BoolArray, speed: FloatArray, params: ContactParams) -> 
 
 
 def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
-                       params: Thresholds) -> BoolArray:
+                       params: Thresholds, dip: float | None = None) -> BoolArray:
     """``stance`` with its flights longer than :data:`MAX_FLIGHT_S` redetected.
 
     Inside those the contacts come from the lowest-point path (horizontal speeds only).
@@ -292,7 +311,8 @@ def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
     long = [(a, b) for a, b, on in runs(stance.any(axis=1)) if not on and b - a > max_frames]
     if not long:
         return stance
-    fallback = _detect(rel, lowest_point_root(rel, up=up), fps, up, params, horizontal=True)
+    fallback = _detect(rel, lowest_point_root(rel, up=up), fps, up, params, horizontal=True,
+                       dip=dip)
     out = stance.copy()
     for a, b in long:
         out[a:b] = fallback[a:b]
@@ -327,9 +347,10 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
     """
     p = _check(rel, fps, up)
     th = _thresholds(p, fps, up, params, rules, window_s)
+    dip = _dip(params, rules)
     stance = _detect(p, guessed_path(p, fps, up=up, window_s=window_s), fps, up, th,
-                     horizontal=True)
-    return _fill_long_flights(stance, p, fps, up, th)
+                     horizontal=True, dip=dip)
+    return _fill_long_flights(stance, p, fps, up, th, dip)
 
 
 def smoothed_path(root: ArrayLike, fps: float, *, up: int = 1,
@@ -389,4 +410,6 @@ def refine_contacts(rel: ArrayLike, root: ArrayLike, fps: float, *, up: int = 1,
                                 f"got shape {r.shape}")
     path = smoothed_path(r, fps, up=up, smooth_s=smooth_s)
     th = _thresholds(p, fps, up, params, rules, WINDOW_S)
-    return _fill_long_flights(_detect(p, path, fps, up, th, horizontal=False), p, fps, up, th)
+    dip = _dip(params, rules)
+    return _fill_long_flights(_detect(p, path, fps, up, th, horizontal=False, dip=dip), p, fps,
+                              up, th, dip)
