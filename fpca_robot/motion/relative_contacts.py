@@ -20,7 +20,10 @@ taken as the upper envelope of the feet's backward speeds relative to the pelvis
    stride varies about its envelope by a share of the speed itself, so the speed
    thresholds are looser than on a true world path and follow the clip's leg length and
    travel speed (:func:`relative_scales`, :mod:`fpca_robot.motion.contact_scales`); fixed thresholds
-   (:data:`RELATIVE_CONTACT_PARAMS`) are still accepted.
+   (:data:`RELATIVE_CONTACT_PARAMS`) are still accepted. With scaled thresholds, above
+   Froude 1 every stride dip of a foot's speed (:mod:`fpca_robot.motion.stride_dips`)
+   counts as still too: at sprint speed the guessed path strays from the body within a
+   stride by more than any one travel share of the thresholds allows.
 5. **Long flights**: a flight longer than :data:`MAX_FLIGHT_S` is not one (the envelope
    was wrong there: a foot gesturing or sliding low while the body stays); inside it the
    contacts come from the lowest-point path instead.
@@ -326,7 +329,8 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
     """Stance flags of each foot from its motion relative to the pelvis.
 
     The heel-and-toe detector runs on the horizontal motion along :func:`guessed_path`
-    (the heights along it are not known, so they are left out); flights longer than
+    (the heights along it are not known, so they are left out), with the stride dips
+    above Froude 1 when the thresholds are scaled; flights longer than
     :data:`MAX_FLIGHT_S` are detected along the lowest-point path instead.
 
     Args:
@@ -410,6 +414,4 @@ def refine_contacts(rel: ArrayLike, root: ArrayLike, fps: float, *, up: int = 1,
                                 f"got shape {r.shape}")
     path = smoothed_path(r, fps, up=up, smooth_s=smooth_s)
     th = _thresholds(p, fps, up, params, rules, WINDOW_S)
-    dip = _dip(params, rules)
-    return _fill_long_flights(_detect(p, path, fps, up, th, horizontal=False, dip=dip), p, fps,
-                              up, th, dip)
+    return _fill_long_flights(_detect(p, path, fps, up, th, horizontal=False), p, fps, up, th)

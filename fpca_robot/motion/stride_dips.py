@@ -11,7 +11,8 @@ too long and the root overshoots.
 Another property of running holds at every speed: a foot on the ground is the slowest it
 gets in its stride, while in swing it moves forward faster than the body (on average the
 stride length over the swing time, more than the travel speed). So a frame where a foot's
-speed along the path has a local minimum (in time) well under the travel speed ``v(t)``,
+speed (along the path horizontally, relative to the pelvis vertically) has a local
+minimum (in time, between two frames) well under the travel speed ``v(t)``,
 below :data:`DIP_FRACTION` ``* v(t)``, with the foot low under the pelvis (within the
 detector's ``air_margin`` of its lowest), is a stance frame whatever the thresholds say.
 :func:`dip_speed_scales` turns those frames into a per-foot speed factor for the detector,
@@ -49,6 +50,18 @@ stance per foot. Slower, a walk's double support and a body that nearly stops in
 detector's thresholds, which fit walks, decide alone."""
 
 
+def _dip_speed(world: FloatArray, rel: FloatArray, fps: float, up: int) -> FloatArray:
+    """Still speed (:func:`still_speed`) with the heights taken relative to the pelvis.
+
+    Along a guessed path the heights are unknown; relative to the pelvis they are not,
+    and a foot still above the ground drops fast to land (3-4 m/s at 30 fps in a run)
+    while the pelvis moves up and down at well under a metre per second.
+    """
+    w = world.copy()
+    w[..., up] = rel[..., up]
+    return still_speed(w, fps)
+
+
 def stride_dips(world: ArrayLike, rel: ArrayLike, travel_speed: ArrayLike, fps: float,
                 params: ContactParams, *, up: int = 1,
                 fraction: float = DIP_FRACTION) -> BoolArray:
@@ -56,7 +69,7 @@ def stride_dips(world: ArrayLike, rel: ArrayLike, travel_speed: ArrayLike, fps: 
 
     Args:
         world: foot points along the path the contacts are detected on [m], shape
-            (T, F, P, 3) (heights may be zeroed: they are not read).
+            (T, F, P, 3) (their heights are not read: those relative to the pelvis are).
         rel: the same points relative to the pelvis, world-oriented [m], shape (T, F, P, 3);
             their heights tell a low foot from a raised one.
         travel_speed: the body's horizontal speed per frame [m/s], shape (T,).
@@ -88,10 +101,10 @@ def stride_dips(world: ArrayLike, rel: ArrayLike, travel_speed: ArrayLike, fps: 
     n = w.shape[0]
     if n < 3:
         return np.zeros(w.shape[:2], dtype=bool)
-    q = still_speed(w, fps)                                           # (T, F)
-    prev = np.concatenate([np.full((1, q.shape[1]), np.inf), q[:-1]])
-    nxt = np.concatenate([q[1:], np.full((1, q.shape[1]), np.inf)])
-    local_min = (q <= prev) & (q <= nxt)
+    q = _dip_speed(w, r, fps, up)                                     # (T, F)
+    # a minimum between two frames: the first and last frames have one side only
+    local_min = np.zeros(q.shape, dtype=bool)
+    local_min[1:-1] = (q[1:-1] <= q[:-2]) & (q[1:-1] <= q[2:])
     low = r[..., up].min(axis=2)                                      # (T, F)
     near_floor = low <= low.min(axis=0, keepdims=True) + params.air_margin
     return np.asarray(local_min & near_floor & (q < fraction * np.maximum(v, 0.0)[:, None]),
@@ -125,5 +138,5 @@ def dip_speed_scales(world: ArrayLike, rel: ArrayLike, travel_speed: ArrayLike, 
     if params.speed_on <= 0:
         return out
     dips = stride_dips(w, rel, travel_speed, fps, params, up=up, fraction=fraction)
-    need = still_speed(w, fps) / params.speed_on * (1 + 1e-6)
+    need = still_speed(w, fps) / params.speed_on * (1 + 1e-6)   # as the detector measures
     return np.asarray(np.where(dips, np.maximum(out, need), out), dtype=np.float64)

@@ -11,7 +11,6 @@ from fpca_robot.motion.contacts import ContactInputError, runs
 from fpca_robot.motion.relative_contacts import (
     guessed_path,
     pelvis_relative_contacts,
-    refine_contacts,
     thresholds,
 )
 from fpca_robot.motion.stride_dips import dip_speed_scales, stride_dips
@@ -65,18 +64,25 @@ def test_dip_scales_only_raise_the_dip_frames() -> None:
     assert (scales > base).any()
 
 
-def test_a_sloppy_path_still_finds_every_sprint_stance() -> None:
-    """Along a path 15 % off the body's speed the thresholds alone miss stances."""
-    rel, root, tds, truth = sprint()
-    path = _sloppy_path(root)
-    rules = ScaleRules(travel_on=0.1)
-    alone = refine_contacts(rel, path, FPS, rules=ScaleRules(travel_on=0.1, dip_fraction=OFF))
-    found = refine_contacts(rel, path, FPS, rules=rules)
+def test_a_braking_sprint_keeps_every_stance_under_a_strict_travel_share() -> None:
+    """The body's speed swings +-20 % within each step, the guessed path does not follow.
+
+    With the still speed at 5 % of the travel speed the thresholds alone miss stances
+    and fly too long; the dips find every stance, each touch-down within a frame.
+    """
+    rel, _, tds, truth = sprint()
+    t = np.arange(len(rel)) / FPS
+    surge = 0.2 * 9.0 * 0.22 / (2 * np.pi) * np.sin(2 * np.pi * (t / 0.22 + 0.5))
+    rel = rel.copy()
+    rel[..., 2] -= surge[:, None, None]          # the feet stay, the pelvis surges
+    alone = pelvis_relative_contacts(rel, FPS, rules=ScaleRules(travel_on=0.05,
+                                                                dip_fraction=OFF))
+    found = pelvis_relative_contacts(rel, FPS, rules=ScaleRules(travel_on=0.05))
     inner = [(f, a, b) for f in range(2) for a, b in _phases(truth, f) if 0 < a and b < len(rel)]
     assert sum(not alone[a:b, f].any() for f, a, b in inner) > 0
     for f, a, b in inner:
         assert found[a:b, f].any(), (f, a, b)
-    assert not (found & ~truth).any()       # no stance frame outside a true stance
+    assert (found & ~truth).sum() <= 2
     for f in range(2):
         starts = [a for a, _ in _phases(found, f) if a > 0]
         assert len(starts) == len(tds[f])
