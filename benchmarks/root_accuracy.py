@@ -35,7 +35,14 @@ are built from the ten runs played 2, 2.5 and 3 times faster and resampled to 30
 (6-11 m/s, two or three frames of stance per foot); the CMU clips (120 fps) are also
 resampled to 30 fps as they are and played twice as fast (walks, one hop; not sprints).
 
-Usage: ``python benchmarks/root_accuracy.py [MOCAP] [--sweep | --contacts | --protocol]``.
+``--slide`` measures how far the stance feet slide in the capture itself, under each clip's
+own root (it reads the truth: a property of the data, not of the estimate): per clip and
+foot, over the stance phases of the contacts along the true root, the median and largest
+net horizontal slide of the stiller foot joint (ankle or toe) over the middle 60 % of the
+stance, as a speed too, and how far the pelvis travels meanwhile.
+
+Usage: ``python benchmarks/root_accuracy.py [MOCAP] [--sweep | --contacts | --protocol |
+--slide]``.
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ import numpy as np
 
 from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.contact_scales import ScaleRules
-from fpca_robot.motion.contacts import ContactParams
+from fpca_robot.motion.contacts import ContactParams, runs
 from fpca_robot.motion.motion import Motion
 from fpca_robot.motion.rolling import rolling_steps
 from fpca_robot.motion.root import lowest_point_root, sole_offsets
@@ -209,11 +216,15 @@ def played_faster(motion: Motion, factor: float, fps: float = 30.0) -> Motion:
 
 
 TARGETS = {"walk": 0.5, "run": 3.0, "sprint": 5.0, "cmu": 0.5}
-"""Worst error per kind of clip the protocol checks [cm/m]. The CMU clips are walks (and
-a hop) whose feet slide in the capture itself: even the contacts along their own root
-(``truth-c``) leave 1.4-6.2 cm/m, and pinning the slowest true joint (``floor``) 2.0-5.2,
+"""Worst error per kind of clip the protocol checks [cm/m]. The CMU clips (subject 131,
+"Michael Jackson styled" start-walk-stop and hop) are walks whose feet slide in the
+capture itself (``--slide``, per clip and foot: the stiller foot joint slides 0.6-2.3 cm
+in the middle of a median stance, up to 1.6-7.7 cm, 8-28 % of the pelvis's travel
+meanwhile, against 0.2-0.5 cm and 1-2 % on the Bandai walks; the reader's forward
+kinematics match an independent one, ``tests/motion/test_cmu_fk_oracle.py``). Even the contacts along their own root
+(``truth-c``) leave 1.3-6.7 cm/m, and pinning the slowest true joint (``floor``) 1.8-5.2,
 so the walks' bound is out of reach of a no-slip model there; they are reported against
-it all the same."""
+it all the same, each clip with those two references."""
 
 GRID = {"froude_on": (0.13, 0.17, 0.22), "travel_on": (0.1, 0.15, 0.2),
         "hysteresis": (1.5, 1.8, 2.2)}
@@ -257,8 +268,18 @@ def _errors(motions: list[Motion], rules: ScaleRules) -> list[tuple[float, float
     return out
 
 
+def _references(motion: Motion) -> str:
+    """``truth-c`` and ``floor`` of a clip [cm/m]: what a no-slip model gets reading the truth."""
+    truth_c = estimate_motion_root(motion, contacts="input root").metrics()
+    world, pelvis = human_foot_points(motion)
+    floor = root_metrics(_floor(world, pelvis), pelvis, 1)
+    return (f"  (truth-c {100 * truth_c['root_error_m_per_m']:.2f}, "
+            f"floor {100 * floor['root_error_m_per_m']:.2f})")
+
+
 def _protocol(clips: list[Path]) -> None:
     fams = _protocol_clips(clips)
+    refs: dict[int, str] = {}
     default = ScaleRules()
     grid = [dict(zip(GRID, vals, strict=True)) for vals in itertools.product(*GRID.values())]
     cache: dict[tuple[int, str], list[tuple[float, float]]] = {}
@@ -287,8 +308,10 @@ def _protocol(clips: list[Path]) -> None:
             vals = errs(best, fam)
             for m, (e, mx) in zip(fams[fam], vals, strict=True):
                 label = Path(m.name).name.removesuffix(".bvh")
+                if fam.startswith("cmu") and id(m) not in refs:
+                    refs[id(m)] = _references(m)
                 print(f"  {fam:<15}{label:<36}{m.n_frames:>6}{e:>9.3f} cm/m"
-                      f"{mx:>8.3f} m")
+                      f"{mx:>8.3f} m{refs.get(id(m), '')}")
             col = np.array([e for e, _ in vals])
             worst, target = float(col.max()), TARGETS[_kind(fam)]
             flag = "ok" if worst < target else "OVER TARGET"
@@ -297,6 +320,33 @@ def _protocol(clips: list[Path]) -> None:
             if worst >= target:
                 short.append(f"{title}: {fam} worst {worst:.2f} cm/m >= {target:g}")
     print("\nshortfalls: " + ("none" if not short else "; ".join(short)))
+
+
+def _slide(clips: list[Path]) -> None:
+    print("stance feet sliding under the true root (contacts along the true root; middle 60 %"
+          " of each stance inside the clip, the stiller of ankle and toe)")
+    print(f"{'clip':<34}{'foot':>5}{'stances':>8} | {'slide median cm':>15}{'max cm':>8} | "
+          f"{'median m/s':>10} | {'pelvis cm':>9} | {'slide / pelvis':>14}")
+    for path in clips:
+        motion = read_bvh(path)
+        stance = estimate_motion_root(motion, contacts="input root").stance
+        world, pelvis = human_foot_points(motion)
+        for f, foot in enumerate(("left", "right")):
+            rows = []
+            for a, b, on in runs(stance[:, f]):
+                if not on or a == 0 or b == len(stance) or b - a < 0.15 * motion.fps:
+                    continue
+                i0, i1 = a + int(0.2 * (b - a)), a + int(0.8 * (b - a))
+                slide = np.linalg.norm((world[i1, f] - world[i0, f])[:, [0, 2]], axis=1).min()
+                travel = np.linalg.norm((pelvis[i1] - pelvis[i0])[[0, 2]])
+                rows.append((slide, slide * motion.fps / max(i1 - i0, 1), travel))
+            if not rows:
+                continue
+            arr = np.array(rows)
+            ratio = np.median(arr[:, 0] / np.maximum(arr[:, 2], 1e-3))
+            print(f"{path.name:<34}{foot:>5}{len(arr):>8} | {100 * np.median(arr[:, 0]):>15.2f}"
+                  f"{100 * arr[:, 0].max():>8.2f} | {np.median(arr[:, 1]):>10.3f} | "
+                  f"{100 * np.median(arr[:, 2]):>9.1f} | {ratio:>14.2f}")
 
 
 def main() -> int:
@@ -308,6 +358,8 @@ def main() -> int:
                        help="sweep the speed thresholds of the pelvis-relative contacts")
     group.add_argument("--protocol", action="store_true",
                        help="held-out protocol of the scaled contact rules, sprints included")
+    group.add_argument("--slide", action="store_true",
+                       help="how far the stance feet slide under each clip's own root")
     args = parser.parse_args()
     clips = sorted((args.mocap / "bandai_dataset2").glob("*.bvh")) + sorted(
         (args.mocap / "cmu_131").glob("*.bvh"))
@@ -315,7 +367,7 @@ def main() -> int:
         print(f"no clips under {args.mocap}", file=sys.stderr)
         return 2
     (_sweep if args.sweep else _contact_sweep if args.contacts
-     else _protocol if args.protocol else _table)(clips)
+     else _protocol if args.protocol else _slide if args.slide else _table)(clips)
     return 0
 
 
