@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from fpca_robot.errors import FpcaRobotError
 from fpca_robot.motion.contacts import runs
 from fpca_robot.motion.rolling import rolling_steps
+from fpca_robot.motion.root_spikes import spike_steps
 
 __all__ = [
     "Flight",
@@ -240,7 +241,8 @@ def estimate_root(points: ArrayLike, stance: ArrayLike, fps: float, *, up: int =
                   initial: ArrayLike | None = None, params: RootParams | None = None,
                   offsets: ArrayLike | None = None, confidence: ArrayLike | None = None,
                   landing_ground: ArrayLike | None = None,
-                  rotations: ArrayLike | None = None) -> RootEstimate:
+                  rotations: ArrayLike | None = None,
+                  spike_floor: float | None = None) -> RootEstimate:
     """Root translation that keeps stance feet still, ballistic in flight.
 
     Args:
@@ -267,6 +269,9 @@ def estimate_root(points: ArrayLike, stance: ArrayLike, fps: float, *, up: int =
             foot's turn about the sole below it, the point's offset (``offsets``) being
             its height above the sole; without it (or with zero offsets) the contact point
             is pinned.
+        spike_floor: when given [m/s], a stance step that jumps away from its neighbours
+            (:func:`fpca_robot.motion.root_spikes.spike_steps` with this floor speed) takes
+            their median horizontal velocity instead.
 
     Returns:
         The root path and its diagnostics (:class:`RootEstimate`).
@@ -317,6 +322,9 @@ def estimate_root(points: ArrayLike, stance: ArrayLike, fps: float, *, up: int =
     step[supported] = (np.einsum("tf,tfc->tc", kept[supported], foot_step[supported])
                        / kept[supported].sum(axis=1, keepdims=True))   # provisional
 
+    spikes, calm = (np.zeros(n - 1, dtype=bool), step) if spike_floor is None else \
+        spike_steps(step, supported, fps, spike_floor, up=up)
+    step[spikes] = calm[spikes]
     root = np.zeros((n, 3))
     ground = np.full((n, n_feet), np.nan)
     weights = np.zeros((n, n_feet))
@@ -362,6 +370,8 @@ def estimate_root(points: ArrayLike, stance: ArrayLike, fps: float, *, up: int =
             c_old = load(t, old)
             pair = np.where(old, np.minimum(conf_t, c_old), 0.0)
             step[t - 1] = pair @ foot_step[t - 1] / pair.sum()
+            if spikes[t - 1]:
+                step[t - 1, horiz] = calm[t - 1, horiz]
             root[t, horiz] = root[t - 1, horiz] + step[t - 1, horiz]
             y_pred = vertical(t, c_old, old)
             for f in np.flatnonzero(s[t] & ~old):

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.motion.contact_phases import StancePhase, ambiguous_frames, stance_phases
-from fpca_robot.motion.contact_scales import ScaleRules, contact_scales
+from fpca_robot.motion.contact_scales import GRAVITY, ScaleRules, contact_scales, leg_length
 from fpca_robot.motion.contacts import ContactParams, detect_foot_contacts, runs
 from fpca_robot.motion.kinematics import global_transforms, to_y_up_metres
 from fpca_robot.motion.motion import Motion
@@ -289,10 +289,13 @@ def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: i
         raise RootInputError(f"contact source {contacts!r}: expected one of "
                              f"{', '.join(CONTACT_SOURCES)}")
 
+    # a stance step no still foot gives is judged against the still speed of a standing body
+    spike_floor = (rules or ScaleRules()).froude_on * np.sqrt(GRAVITY * leg_length(rel, up))
+
     def run(stance: NDArray[np.bool_]) -> RootEstimate:
         offsets = None if rotations is None else sole_offsets(rel, stance, up) + roll_radius
         return estimate_root(rel, stance, fps, up=up, initial=initial, params=params,
-                             offsets=offsets, rotations=rotations)
+                             offsets=offsets, rotations=rotations, spike_floor=spike_floor)
 
     def detect(path: FloatArray, cp: ContactParams | None
                ) -> tuple[NDArray[np.bool_], tuple[ContactParams, FloatArray | None]]:
