@@ -31,7 +31,7 @@ how much (contact_ambiguity) and how sure each stance phase is (feet.*.confidenc
 JSON keys: input, kind, frames, fps, contacts_from, root_error_m_per_m, max_root_error_m,
 path_length_m, stance_fraction {left, right}, flight_frames, flights, footfalls {left,
 right}, feet {left, right: stance_phases, flights, touchdowns, liftoffs, confidence,
-ambiguous_frames}, contact_ambiguity {frames, fraction, root_m}, output.
+ambiguous_frames}, contact_ambiguity {frames, fraction, root_m, spike_steps}, output.
 """
 
 
@@ -136,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
                        for k, v in report["feet"].items())
     print(f"  phases          {phases}")
     print(f"  ambiguity       {amb['frames']} frame(s) ({100 * amb['fraction']:.1f} %), "
-          f"up to {amb['root_m']:.3f} m of root")
+          f"up to {amb['root_m']:.3f} m of root, {amb['spike_steps']} stance step(s) "
+          "replaced")
     if args.output is not None:
         print(f"  wrote {args.output}")
     return 0

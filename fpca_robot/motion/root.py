@@ -127,6 +127,8 @@ class RootEstimate(NamedTuple):
         support: per frame, whether some foot carries the root, shape (T,).
         footfalls: ``(frame, foot, ground height [m])`` of every touch-down, in frame order.
         flights: the flight phases.
+        spikes: per frame step, whether a stance step jumped away from its neighbours and
+            took their median velocity (``spike_floor``), shape (T-1,).
     """
 
     root: FloatArray
@@ -136,6 +138,7 @@ class RootEstimate(NamedTuple):
     support: BoolArray
     footfalls: list[tuple[int, int, float]]
     flights: list[Flight]
+    spikes: BoolArray | None = None
 
 
 def _check_inputs(points: ArrayLike, stance: ArrayLike, fps: float,
@@ -413,7 +416,7 @@ def estimate_root(points: ArrayLike, stance: ArrayLike, fps: float, *, up: int =
         flights.append(Flight(a, landing, vel, landed))
         t = landing + 1
     return RootEstimate(root, weights, contact, ground, np.asarray(s.any(axis=1)), footfalls,
-                        flights)
+                        flights, spikes)
 
 
 def lowest_point_root(points: ArrayLike, *, up: int = 1,

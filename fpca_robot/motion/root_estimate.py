@@ -170,9 +170,11 @@ class RootResult:
         out["feet"] = {name: self._foot_report(k) for k, name in enumerate(_FEET)}
         amb = (np.zeros(self.stance.shape, dtype=bool) if self.ambiguous is None
                else self.ambiguous)
+        spikes = self.estimate.spikes
         out["contact_ambiguity"] = {"frames": int(amb.any(axis=1).sum()),
                                     "fraction": float(amb.any(axis=1).mean()),
-                                    "root_m": float(self.ambiguity_root_m)}
+                                    "root_m": float(self.ambiguity_root_m),
+                                    "spike_steps": 0 if spikes is None else int(spikes.sum())}
         return out
 
     def _foot_report(self, foot: int) -> dict[str, Any]:

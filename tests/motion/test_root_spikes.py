@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_sprint_contacts import FPS, sprint
 
+from fpca_robot.motion.bvh import read_bvh
 from fpca_robot.motion.root import estimate_root
-from fpca_robot.motion.root_estimate import root_metrics
+from fpca_robot.motion.root_estimate import estimate_motion_root, root_metrics
 from fpca_robot.motion.root_spikes import RootStepError, spike_steps
 
 
@@ -75,3 +78,11 @@ def test_bad_spike_input_is_named() -> None:
         spike_steps(steps, np.ones(9, dtype=bool), FPS, 0.5)
     with pytest.raises(RootStepError, match="floor -1"):
         spike_steps(steps, np.ones(10, dtype=bool), FPS, -1.0)
+
+
+def test_the_report_counts_the_replaced_steps(cmu_dir: Path, bandai_dir: Path) -> None:
+    """The CMU clip whose feet glide has some; a Bandai walk has none."""
+    cmu = estimate_motion_root(read_bvh(cmu_dir / "131_02.bvh")).metrics()
+    assert cmu["contact_ambiguity"]["spike_steps"] > 0
+    walk = estimate_motion_root(read_bvh(bandai_dir / "dataset-2_walk_normal_001.bvh"))
+    assert walk.metrics()["contact_ambiguity"]["spike_steps"] == 0
