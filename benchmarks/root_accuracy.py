@@ -222,7 +222,7 @@ capture itself (``--slide``, per clip and foot: the stiller foot joint slides 0.
 in the middle of a median stance, up to 1.6-7.7 cm, 8-28 % of the pelvis's travel
 meanwhile, against 0.2-0.5 cm and 1-2 % on the Bandai walks; the reader's forward
 kinematics match an independent one, ``tests/motion/test_cmu_fk_oracle.py``). Even the
-contacts along their own root (``truth-c``) leave 1.3-6.7 cm/m, and pinning the slowest
+contacts along their own root (``truth-c``) leave 1.3-7.1 cm/m, and pinning the slowest
 true joint (``floor``) 1.8-5.2, so the walks' bound is out of reach of a no-slip model
 there; they are reported against it all the same, each clip with those two references."""
 

@@ -4,9 +4,7 @@ Array-only. A stance foot is pinned, so each frame step of the root is minus its
 point's motion relative to the pelvis. Where the contacts are wrong, a foot called still
 while it slides or swings, that step jumps: the root runs backward at three times its
 walking speed for one frame, then walks on. A body cannot do that: its velocity changes
-smoothly over a stride, by a share of its speed per frame even at a sprint's touch-down
-(at most 0.3 times the speed per frame on the shared runs played 2-3 times faster at
-30 fps, the pelvis's own wobble included).
+smoothly over a stride, by a share of its speed per frame even at a sprint's touch-down.
 
 :func:`spike_steps` flags the supported steps whose horizontal velocity departs from the
 median of the other supported steps around them (``window_s`` each side) by more than
@@ -36,7 +34,10 @@ class RootStepError(FpcaRobotError, ValueError):
 SPIKE_RATIO = 2.0
 """A step departs from its neighbours' median velocity by more than this many times the
 larger of their speed and the floor: backward at more than the body's speed, or forward
-at three times it."""
+at three times it. The true pelvis of the 76 shared Bandai clips (walks, runs, and the runs
+played 2-3 times faster at 30 fps) departs by at most 0.63 times (walks; 0.27 for the
+sprints), so 2 leaves a margin of three; a motion that truly jerks faster than that (a
+CMU dance step played twice as fast at 30 fps reaches 3.2) is smoothed over one frame."""
 
 SPIKE_WINDOW_S = 0.2
 """Half-width of the neighbourhood whose median a step is compared with [s]."""
