@@ -20,7 +20,10 @@ taken as the upper envelope of the feet's backward speeds relative to the pelvis
    stride varies about its envelope by a share of the speed itself, so the speed
    thresholds are looser than on a true world path and follow the clip's leg length and
    travel speed (:func:`relative_scales`, :mod:`fpca_robot.motion.contact_scales`); fixed thresholds
-   (:data:`RELATIVE_CONTACT_PARAMS`) are still accepted.
+   (:data:`RELATIVE_CONTACT_PARAMS`) are still accepted. With scaled thresholds, above
+   Froude 1 every stride dip of a foot's speed (:mod:`fpca_robot.motion.stride_dips`)
+   counts as still too: at sprint speed the guessed path strays from the body within a
+   stride by more than any one travel share of the thresholds allows.
 5. **Long flights**: a flight longer than :data:`MAX_FLIGHT_S` is not one (the envelope
    was wrong there: a foot gesturing or sliding low while the body stays); inside it the
    contacts come from the lowest-point path instead.
@@ -55,6 +58,7 @@ from fpca_robot.motion.contact_scales import (
 )
 from fpca_robot.motion.contacts import ContactInputError, ContactParams, detect_foot_contacts, runs
 from fpca_robot.motion.root import lowest_point_root
+from fpca_robot.motion.stride_dips import DIP_FROUDE, dip_speed_scales
 
 __all__ = [
     "MAX_FLIGHT_S",
@@ -234,18 +238,36 @@ def _thresholds(rel: FloatArray, fps: float, up: int, params: ContactParams | No
     return sc.params, sc.speed_scale
 
 
+def _dip(params: ContactParams | None, rules: ScaleRules | None) -> float | None:
+    """The stride-dip share of the scaled thresholds; ``None`` for fixed ones."""
+    return None if params is not None else (rules or ScaleRules()).dip_fraction
+
+
 def _detect(rel: FloatArray, path: FloatArray, fps: float, up: int, th: Thresholds,
-            *, horizontal: bool) -> BoolArray:
-    """Stance per foot of ``rel`` moved along ``path``; heights zeroed if ``horizontal``."""
+            *, horizontal: bool, dip: float | None = None) -> BoolArray:
+    """Stance per foot of ``rel`` moved along ``path``; heights zeroed if ``horizontal``.
+
+    With ``dip`` (a share of the travel speed), every stride dip of a foot's speed along
+    the path (:mod:`fpca_robot.motion.stride_dips`) counts as still where the body moves
+    too fast to walk (:data:`fpca_robot.motion.stride_dips.DIP_FROUDE`); walks keep the
+    thresholds.
+    """
     world = rel + path[:, None, None, :]
     if horizontal:
         world[..., up] = 0.0
-    stance = np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
-                                            params=th[0], speed_scale=th[1]).stance
-                       for f in range(world.shape[1])], axis=1)
     horiz = [k for k in range(3) if k != up]
     speed = np.linalg.norm(np.gradient(path[:, horiz], axis=0), axis=1) * fps
-    may_fly = speed >= np.sqrt(RUN_FROUDE * GRAVITY * leg_length(rel, up))
+    length = leg_length(rel, up)
+    may_fly = speed >= np.sqrt(RUN_FROUDE * GRAVITY * length)
+    base = np.ones(len(rel)) if th[1] is None else np.asarray(th[1], dtype=np.float64)
+    scales = np.repeat(base[:, None], world.shape[1], axis=1)
+    if dip is not None:
+        running = speed >= np.sqrt(DIP_FROUDE * GRAVITY * length)
+        scales = dip_speed_scales(world, rel, np.where(running, speed, 0.0), fps, th[0],
+                                  th[1], up=up, fraction=dip)
+    stance = np.stack([detect_foot_contacts(world[:, f, 0], world[:, f, -1], fps, up=up,
+                                            params=th[0], speed_scale=scales[:, f]).stance
+                       for f in range(world.shape[1])], axis=1)
     trimmed = _trim_edges(stance, still_speed(world, fps, th[1]), th[0])
     # below the walk-run transition no trimmed frame may leave the body without support
     keep = ~trimmed.any(axis=1) & stance.any(axis=1) & ~may_fly
@@ -283,7 +305,7 @@ def _trim_edges(stance: BoolArray, speed: FloatArray, params: ContactParams) -> 
 
 
 def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
-                       params: Thresholds) -> BoolArray:
+                       params: Thresholds, dip: float | None = None) -> BoolArray:
     """``stance`` with its flights longer than :data:`MAX_FLIGHT_S` redetected.
 
     Inside those the contacts come from the lowest-point path (horizontal speeds only).
@@ -292,7 +314,8 @@ def _fill_long_flights(stance: BoolArray, rel: FloatArray, fps: float, up: int,
     long = [(a, b) for a, b, on in runs(stance.any(axis=1)) if not on and b - a > max_frames]
     if not long:
         return stance
-    fallback = _detect(rel, lowest_point_root(rel, up=up), fps, up, params, horizontal=True)
+    fallback = _detect(rel, lowest_point_root(rel, up=up), fps, up, params, horizontal=True,
+                       dip=dip)
     out = stance.copy()
     for a, b in long:
         out[a:b] = fallback[a:b]
@@ -306,7 +329,8 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
     """Stance flags of each foot from its motion relative to the pelvis.
 
     The heel-and-toe detector runs on the horizontal motion along :func:`guessed_path`
-    (the heights along it are not known, so they are left out); flights longer than
+    (the heights along it are not known, so they are left out), with the stride dips
+    above Froude 1 when the thresholds are scaled; flights longer than
     :data:`MAX_FLIGHT_S` are detected along the lowest-point path instead.
 
     Args:
@@ -327,9 +351,10 @@ def pelvis_relative_contacts(rel: ArrayLike, fps: float, *, up: int = 1,
     """
     p = _check(rel, fps, up)
     th = _thresholds(p, fps, up, params, rules, window_s)
+    dip = _dip(params, rules)
     stance = _detect(p, guessed_path(p, fps, up=up, window_s=window_s), fps, up, th,
-                     horizontal=True)
-    return _fill_long_flights(stance, p, fps, up, th)
+                     horizontal=True, dip=dip)
+    return _fill_long_flights(stance, p, fps, up, th, dip)
 
 
 def smoothed_path(root: ArrayLike, fps: float, *, up: int = 1,
