@@ -6,6 +6,8 @@ import contextlib
 import errno
 import math
 import os
+import re
+import shutil
 import stat
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -18,10 +20,10 @@ from fpca_robot.errors import FpcaRobotError, OutputError
 
 __all__ = ["MAX_ARRAY_BYTES", "atomic_path", "atomic_write", "check_destination",
            "check_npz_sizes", "clear_protected_inputs", "json_ready", "protect_inputs",
-           "save_npz_atomic"]
+           "remove_stale_parts", "save_npz_atomic", "umask", "write_error"]
 
 
-def _umask() -> int:
+def umask() -> int:
     """The process's file-creation mask (read without changing it)."""
     mask = os.umask(0)
     os.umask(mask)
@@ -31,6 +33,69 @@ def _umask() -> int:
 _PROTECTED: set[tuple[int, int]] = set()  # (device, inode) of this run's input files
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT,
                  errno.EFBIG, errno.EISDIR, errno.ENOTDIR}
+
+
+def write_error(path: str | os.PathLike[str], exc: BaseException) -> OutputError | None:
+    """The one-line error for a write to ``path`` that the file system refused.
+
+    Returns:
+        An :class:`OutputError` naming ``path`` for a read-only or full file system, a
+        missing permission and the like; ``None`` for any other exception.
+    """
+    if isinstance(exc, OSError) and not isinstance(exc, FpcaRobotError) and \
+            exc.errno in _WRITE_ERRNOS:
+        return OutputError(f"{path}: cannot write: {exc.strerror or exc}")
+    return None
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` may still run (``True`` when it cannot be told)."""
+    if os.name != "posix" or pid <= 0:
+        return True  # os.kill(pid, 0) would terminate the process on Windows
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # another user's process
+    return True
+
+
+def remove_stale_parts(target: str | os.PathLike[str], suffix: str = "") -> list[Path]:
+    """Remove the temporaries of earlier writes to ``target`` whose process is dead.
+
+    Temporaries are named ``.NAME.<pid>.XXXXXXXX.part<suffix>`` beside ``target``; one
+    whose ``pid`` no longer runs is left over from a killed run (SIGKILL, a power cut).
+    Those of live processes are kept, and nothing else is touched.
+
+    Args:
+        target: the destination (a file, or a folder for :mod:`fpca_robot.fileset`).
+        suffix: the temporaries' ending after ``.part`` (the target's own suffix for
+            files written by :func:`atomic_path`).
+
+    Returns:
+        The paths removed.
+    """
+    dest = Path(target)
+    pattern = re.compile(rf"\.{re.escape(dest.name)}\.(\d+)\.[A-Za-z0-9_]+\.part"
+                         rf"{re.escape(suffix)}")
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(dest.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is None or _pid_alive(int(match.group(1))):
+            continue
+        path = Path(entry.path)
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+            removed.append(path)
+    return removed
 
 
 def protect_inputs(paths: Iterable[str | os.PathLike[str]]) -> None:
@@ -92,7 +157,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     On any exception the temporary file is removed and ``path`` is left as it was. The
     parent folder is created if needed. An existing file keeps its mode and (where the
-    process may set it) its owner; a symlink's target is replaced, not the link.
+    process may set it) its owner; a symlink's target is replaced, not the link. The
+    temporary name holds this process's ID, and the temporaries of the same destination
+    left by dead processes are removed first (:func:`remove_stale_parts`).
 
     Raises:
         OutputError: see :func:`check_destination`; or the file system refuses the write
@@ -105,7 +172,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         before = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.",
+        remove_stale_parts(target, target.suffix)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.",
                                         suffix=".part" + target.suffix, dir=target.parent)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
@@ -114,7 +182,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         yield tmp
         if before is None:
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
+            os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes it private; use the usual mode
         else:
             os.chmod(tmp, stat.S_IMODE(before.st_mode))
             with contextlib.suppress(PermissionError):
@@ -123,9 +191,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        if isinstance(exc, OSError) and not isinstance(exc, FpcaRobotError) and \
-                exc.errno in _WRITE_ERRNOS:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        error = write_error(path, exc)
+        if error is not None:
+            raise error from None
         raise
 
 

@@ -67,6 +67,7 @@ def _paths(items: list[str]) -> list[Path]:
 def run_cycles(args: argparse.Namespace) -> int:
     """Read the clips, find their cycles, print them, optionally write them."""
     from fpca_robot.errors import FitError
+    from fpca_robot.fileset import atomic_folder
     from fpca_robot.motion.bvh import write_bvh
     from fpca_robot.motion.cycles import cycles_summary
 
@@ -84,14 +85,14 @@ def run_cycles(args: argparse.Namespace) -> int:
     reports: list[dict[str, Any]] = [extra for _, _, extra in screened.usable]
     motions = [(path, motion) for path, motion, _ in screened.usable]
     if args.output:
-        out_dir = Path(args.output)
-        for (path, motion), report in zip(motions, reports, strict=True):
-            written = []
-            for k, (a, b) in enumerate(report["feet"][args.foot]["cycles"]):
-                target = out_dir / f"{path.stem}_cycle{k:02d}.bvh"
-                write_bvh(motion.slice(a, b), target)
-                written.append(str(target))
-            report["written"] = written
+        with atomic_folder(args.output) as files:  # all the cycle files, or none
+            for (path, motion), report in zip(motions, reports, strict=True):
+                written = []
+                for k, (a, b) in enumerate(report["feet"][args.foot]["cycles"]):
+                    name = f"{path.stem}_cycle{k:02d}.bvh"
+                    write_bvh(motion.slice(a, b), files.path(name))
+                    written.append(str(files.final(name)))
+                report["written"] = written
     if args.json:
         order = {str(p): k for k, p in enumerate(paths)}
         every = reports + [{"name": s["clip"], "skipped": s["reason"]}

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import json
 import math
@@ -126,12 +125,12 @@ def sweep_json(result: Any, model_path: str) -> dict[str, Any]:
 
 def _write_outputs(result: Any, out_dir: Path, report: dict[str, Any]) -> None:
     """Write the three files together: none of them appears unless all were written."""
-    from fpca_robot.fileio import atomic_path
+    from fpca_robot.fileset import atomic_folder
     from fpca_robot.sweep.plot import plot_sweep
 
     header, rows = sweep_table(result)
-    with contextlib.ExitStack() as stack:
-        tmp = {name: stack.enter_context(atomic_path(out_dir / name)) for name in OUTPUTS}
+    with atomic_folder(out_dir) as files:
+        tmp = {name: files.path(name) for name in OUTPUTS}
         with open(tmp["sweep.csv"], "w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
             writer.writerow(header)

@@ -273,10 +273,11 @@ def generate_family(*, families: Sequence[str] = ALL_FAMILIES, clips_per_family:
 
 
 def write_motions(directory: str | Path, motions: Iterable[Motion]) -> list[Path]:
-    """Write motions as BVH files ``<directory>/<motion.name>.bvh``.
+    """Write motions as BVH files ``<directory>/<motion.name>.bvh``, all or none.
 
-    Every file is written atomically; the folder is created if needed. If one write
-    fails, the files this call already wrote are removed again and the error propagates.
+    The files appear together when the last one is written (:func:`fpca_robot.fileset.
+    atomic_folder`); the folder is created if needed. If one write fails, ``directory``
+    is left as it was (files it held of the same names included) and the error propagates.
 
     Args:
         directory: output folder.
@@ -288,21 +289,17 @@ def write_motions(directory: str | Path, motions: Iterable[Motion]) -> list[Path
     Raises:
         DemoDataError: if ``directory`` exists and is not a folder.
     """
+    from fpca_robot.fileset import atomic_folder
     from fpca_robot.motion.bvh import write_bvh
 
     out = Path(directory)
     if out.exists() and not out.is_dir():
         raise DemoDataError(f"{out}: exists and is not a folder")
     paths: list[Path] = []
-    try:
+    with atomic_folder(out) as files:
         for motion in motions:
-            path = out / f"{motion.name}.bvh"
-            write_bvh(motion, path)
-            paths.append(path)
-    except BaseException:
-        for path in paths:
-            path.unlink(missing_ok=True)
-        raise
+            write_bvh(motion, files.path(f"{motion.name}.bvh"))
+            paths.append(files.final(f"{motion.name}.bvh"))
     return paths
 
 

@@ -88,7 +88,7 @@ def sample_grid(scores: FloatArray, nx: int = 4, ny: int = 3) -> FloatArray:
 def write_model_figures(model: MotionModel, out_dir: str | Path, *,
                         dims: list[int] | None = None,
                         n_components: int = 3) -> dict[str, Path]:
-    """Write the model's figures into ``out_dir`` (each PNG atomically).
+    """Write the model's figures into ``out_dir``, all or none (:mod:`fpca_robot.fileset`).
 
     Args:
         model: the fitted model.
@@ -104,6 +104,7 @@ def write_model_figures(model: MotionModel, out_dir: str | Path, *,
     Raises:
         PlotError: bad ``dims`` or ``n_components`` (nothing is written then).
     """
+    from fpca_robot.fileset import atomic_folder
     from fpca_robot.model.plots import (
         PlotError,
         plot_coefficient_plane,
@@ -124,21 +125,22 @@ def write_model_figures(model: MotionModel, out_dir: str | Path, *,
     labels = [f"pose dim {j} [rad], {100 * float(pose_energy[j]):.0f} % var."
               for j in range(d)]
     beta = model.options.beta
-    written: dict[str, Path] = {}
-    written["spectrum"] = plot_spectrum(
-        model.eigenvalues, out / FIGURES["spectrum"], beta=beta,
-        title=f"Eigen-motion energy ({len(model.clip_names)} clips, "
-              f"{model.n_components} kept at beta = {beta:g})")
-    written["eigenfunctions"] = plot_eigenfunctions(
-        t, mean, comps, model.eigenvalues, out / FIGURES["eigenfunctions"], dims=chosen,
-        n_components=n_components, dim_labels=labels)
-    if model.n_components >= 2:
-        scores = np.asarray(model.scores[:, :2], dtype=np.float64)
-        written["coefficient_plane"] = plot_coefficient_plane(
-            scores, [family_label(n) for n in model.clip_names], sample_grid(scores),
-            out / FIGURES["coefficient_plane"],
-            axis_labels=(f"alpha_1, coefficient of eigen-motion 1 [rad] "
-                         f"({100 * float(model.energy[0]):.0f} % energy)",
-                         f"alpha_2, coefficient of eigen-motion 2 [rad] "
-                         f"({100 * float(model.energy[1]):.0f} % energy)"))
-    return written
+    staged: dict[str, Path] = {}
+    with atomic_folder(out) as files:
+        staged["spectrum"] = plot_spectrum(
+            model.eigenvalues, files.path(FIGURES["spectrum"]), beta=beta,
+            title=f"Eigen-motion energy ({len(model.clip_names)} clips, "
+                  f"{model.n_components} kept at beta = {beta:g})")
+        staged["eigenfunctions"] = plot_eigenfunctions(
+            t, mean, comps, model.eigenvalues, files.path(FIGURES["eigenfunctions"]),
+            dims=chosen, n_components=n_components, dim_labels=labels)
+        if model.n_components >= 2:
+            scores = np.asarray(model.scores[:, :2], dtype=np.float64)
+            staged["coefficient_plane"] = plot_coefficient_plane(
+                scores, [family_label(n) for n in model.clip_names], sample_grid(scores),
+                files.path(FIGURES["coefficient_plane"]),
+                axis_labels=(f"alpha_1, coefficient of eigen-motion 1 [rad] "
+                             f"({100 * float(model.energy[0]):.0f} % energy)",
+                             f"alpha_2, coefficient of eigen-motion 2 [rad] "
+                             f"({100 * float(model.energy[1]):.0f} % energy)"))
+    return {key: files.final(path.name) for key, path in staged.items()}
