@@ -41,6 +41,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
+from sim.children import ffmpeg_dies_with_parent  # noqa: E402
 from sim.errors import SimError  # noqa: E402
 from sim.kinematics import FEET, FootNames  # noqa: E402
 
@@ -287,6 +288,7 @@ def render_video(model: mujoco.MjModel, qpos: ArrayLike, t: ArrayLike,
     out.parent.mkdir(parents=True, exist_ok=True)
     with FrameRenderer(model, width, height, camera=camera, shadows=shadows) as fr:
         if suffix == ".mp4":
+            ffmpeg_dies_with_parent()  # no ffmpeg left writing if this process is killed
             writer = imageio.get_writer(out, format="FFMPEG", fps=fps, codec="libx264",
                                         macro_block_size=2, ffmpeg_log_level="error",
                                         ffmpeg_params=["-preset", "veryfast"])
