@@ -32,10 +32,11 @@ from hw.bus_types import (
     LatencyTimerWarning,
     PositionRead,
     ServoInfo,
+    describe_fault,
     describe_hardware_error,
     usb_latency_timer_ms,
 )
-from hw.errors import BusTimeoutError, PortError, ServoError
+from hw.errors import BusTimeoutError, PortError, ServoError, ServoHardwareError
 from hw.safety import SafetyGuard
 from hw.units import ServoGroup
 
@@ -211,21 +212,36 @@ class DynamixelBus(BusStreaming):
             raise ServoError(f"{self._where(servo_id)} refused {what}: "
                              f"{self.packet.getRxPacketError(error & ~ALERT)}", servo_id)
 
-    def _hardware_message(self, servo_id: int) -> str:
-        status, result, _ = self._call(self.packet.read1ByteTxRx, self.port, servo_id,
-                                       ADDR["hardware_error"])
-        if result != sdk.COMM_SUCCESS:
-            return (f"{self._where(servo_id)} reports a hardware error (Hardware Error "
-                    "Status unreadable); reboot it to clear a shutdown")
-        shutdown, result, _ = self._call(self.packet.read1ByteTxRx, self.port, servo_id,
-                                         ADDR["shutdown"])
-        if result == sdk.COMM_SUCCESS and not status & shutdown:
-            after = ("; not a Shutdown bit, so the servo keeps its torque (it stays "
-                     "reported until a reboot)")
+    def _hardware_error(self, servo_id: int) -> ServoHardwareError:
+        """The error of a servo whose Alert bit is set, after reading why from the servo."""
+        joint = None
+        if self.group is not None and servo_id in self.group.ids:
+            joint = self.group.names[self.group.ids.index(servo_id)]
+        who = f"servo {servo_id}{f' ({joint})' if joint else ''}"
+        where = f"on {self.name} at {self.baud} bps"
+
+        def read(key: str, size: int) -> int | None:
+            fn = self.packet.read1ByteTxRx if size == 1 else self.packet.read2ByteTxRx
+            value, result, _ = self._call(fn, self.port, servo_id, ADDR[key])
+            return int(value) if result == sdk.COMM_SUCCESS else None
+
+        status = read("hardware_error", 1)
+        if status is None:
+            return ServoHardwareError(
+                f"{who} reports a hardware error {where} (Hardware Error Status unreadable); "
+                "reboot it to clear a shutdown", servo_id, None, joint)
+        shutdown = read("shutdown", 1)
+        readings = {key: read(key, size) for key, size in (
+            ("present_temperature", 1), ("temperature_limit", 1), ("input_voltage", 2),
+            ("min_voltage", 2), ("max_voltage", 2))}
+        if shutdown is not None and not status & shutdown:
+            after = ("not a Shutdown bit, so the servo keeps its torque (it stays reported "
+                     "until a reboot)")
         else:
-            after = "; its torque is off until it is rebooted"
-        return (f"{self._where(servo_id)} reports hardware error "
-                f"{describe_hardware_error(status)}{after}")
+            after = "torque off until it is rebooted"
+        return ServoHardwareError(
+            f"{who} {describe_fault(status, readings)} (Hardware Error Status 0x{status:02x}, "
+            f"{where}); {after}", servo_id, status, joint)
 
     def _retry(self, servo_id: int, what: str, fn: Callable[[], tuple[_T, int, int]]) -> _T:
         for attempt in range(self.retries + 1):

@@ -55,7 +55,7 @@ class BusStreaming:
     def _where(self, servo_id: int) -> str:
         raise NotImplementedError
 
-    def _hardware_message(self, servo_id: int) -> str:
+    def _hardware_error(self, servo_id: int) -> ServoHardwareError:
         raise NotImplementedError
 
     # -- streaming ------------------------------------------------------------------------
@@ -171,4 +171,4 @@ class BusStreaming:
         if self.group is None or not int(read.error.max(initial=0)) & ALERT:  # uint8: bit 7
             return
         servo_id = self.group.ids[int(np.argmax(read.alert))]
-        raise ServoHardwareError(self._hardware_message(servo_id), servo_id)
+        raise self._hardware_error(servo_id)

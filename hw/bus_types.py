@@ -27,6 +27,7 @@ __all__ = [
     "LatencyTimerWarning",
     "PositionRead",
     "ServoInfo",
+    "describe_fault",
     "describe_hardware_error",
     "usb_latency_timer_ms",
 ]
@@ -38,7 +39,9 @@ ADDR = {key: _TABLE[name].address for key, name in (
     ("return_delay", "return_delay_time"), ("operating_mode", "operating_mode"),
     ("max_position", "max_position_limit"), ("min_position", "min_position_limit"),
     ("torque_enable", "torque_enable"), ("hardware_error", "hardware_error_status"),
-    ("shutdown", "shutdown"),
+    ("shutdown", "shutdown"), ("temperature_limit", "temperature_limit"),
+    ("present_temperature", "present_temperature"), ("max_voltage", "max_voltage_limit"),
+    ("min_voltage", "min_voltage_limit"), ("input_voltage", "present_input_voltage"),
     ("bus_watchdog", "bus_watchdog"), ("goal_position", "goal_position"),
     ("present_position", "present_position"))}
 MODEL_NUMBERS = {name: spec.model_number for name, spec in MODELS.items()}
@@ -97,6 +100,38 @@ def describe_hardware_error(status: int) -> str:
     """Hardware Error Status (address 70) as words, e.g. ``"0x20 (overload)"``."""
     names = [name for bit, name in ERROR_BITS.items() if status & bit]
     return f"0x{status:02x} ({', '.join(names) or 'no bit set'})"
+
+
+def describe_fault(status: int, readings: dict[str, int | None]) -> str:
+    """A servo's hardware error in words, with the readings that explain it.
+
+    Args:
+        status: Hardware Error Status (address 70).
+        readings: registers read from the servo (keys of :data:`ADDR`; ``None`` where a
+            read failed): ``present_temperature`` and ``temperature_limit`` [C] for
+            overheating, ``input_voltage``, ``min_voltage`` and ``max_voltage`` [0.1 V] for
+            an input voltage error.
+
+    Returns:
+        E.g. ``"overheating, 81 C > limit 80 C"`` (``"limit 80 C reached (now 79 C)"``
+        when it has cooled since) or ``"input voltage 16.5 V outside
+        9.5-16.0 V, overload"``.
+    """
+    parts = []
+    for bit, name in ERROR_BITS.items():
+        if not status & bit:
+            continue
+        temp, limit = readings.get("present_temperature"), readings.get("temperature_limit")
+        volt = readings.get("input_voltage")
+        low, high = readings.get("min_voltage"), readings.get("max_voltage")
+        if bit == 0x04 and temp is not None and limit is not None:
+            name += (f", {temp} C > limit {limit} C" if temp > limit else
+                     f", {temp} C at limit {limit} C" if temp == limit else
+                     f", limit {limit} C reached (now {temp} C)")  # cooling since
+        elif bit == 0x01 and volt is not None and low is not None and high is not None:
+            name += f" {volt / 10:.1f} V outside {low / 10:.1f}-{high / 10:.1f} V"
+        parts.append(name)
+    return ", ".join(parts) or f"hardware error 0x{status:02x}"
 
 
 def usb_latency_timer_ms(port_name: str, sysfs: str | os.PathLike[str] = "/sys") -> int | None:

@@ -46,7 +46,19 @@ class ServoError(BusError):
 
 
 class ServoHardwareError(ServoError):
-    """A servo reports a hardware error (Alert bit; Hardware Error Status, address 70)."""
+    """A servo reports a hardware error (Alert bit; Hardware Error Status, address 70).
+
+    Attributes:
+        servo_id: the Dynamixel ID concerned, if known.
+        status: its Hardware Error Status (the e-manual's bits), ``None`` if unreadable.
+        joint: the joint the servo drives, if known.
+    """
+
+    def __init__(self, message: str, servo_id: int | None = None, status: int | None = None,
+                 joint: str | None = None):
+        super().__init__(message, servo_id)
+        self.status = status
+        self.joint = joint
 
 
 class SafetyError(BusError, ValueError):

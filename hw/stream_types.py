@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hw.control_table import ERROR_BITS
 from hw.errors import SafetyError
 
 __all__ = ["StopReason", "StreamConfig", "StreamStats", "TorqueState", "minimum_jerk"]
@@ -37,7 +38,10 @@ class StopReason(_Named):
     ``stop`` command of a live session), ``DURATION`` (a live session's time is up) and
     ``IMU_LOST`` (the stabilizer's IMU stopped answering: not a servo fault, the servos can
     hold the robot where it stands) are clean stops, after which the configured ``on_stop``
-    applies; after every other (a fault) torque goes off.
+    applies; after every other (a fault) torque goes off. A servo's hardware error stops
+    with the kind its Hardware Error Status names (``OVERHEATING``, ``ELECTRICAL_SHOCK``,
+    ``MOTOR_ENCODER``, ``OVERLOAD``, ``INPUT_VOLTAGE``: the most serious bit set, see
+    :meth:`for_hardware_status`), ``HARDWARE_ERROR`` when the status cannot be read.
     """
 
     COMPLETED = "completed"
@@ -47,6 +51,11 @@ class StopReason(_Named):
     DURATION = "duration"
     IMU_LOST = "imu_lost"
     HARDWARE_ERROR = "hardware_error"
+    OVERHEATING = "overheating"
+    ELECTRICAL_SHOCK = "electrical_shock"
+    MOTOR_ENCODER = "motor_encoder"
+    OVERLOAD = "overload"
+    INPUT_VOLTAGE = "input_voltage"
     READ_FAILURES = "read_failures"
     PORT_LOST = "port_lost"
     TRACKING_ERROR = "tracking_error"
@@ -57,6 +66,25 @@ class StopReason(_Named):
         """Whether this is a clean stop (completion or a request), not a fault."""
         return self in (StopReason.COMPLETED, StopReason.INTERRUPTED, StopReason.TERMINATED,
                         StopReason.STOP_COMMAND, StopReason.DURATION, StopReason.IMU_LOST)
+
+    @classmethod
+    def for_hardware_status(cls, status: int | None) -> StopReason:
+        """The stop reason of a Hardware Error Status (address 70): its most serious bit.
+
+        Overheating first, then electrical shock, motor encoder, overload and input
+        voltage; ``HARDWARE_ERROR`` for ``None`` (unreadable) or no known bit.
+        """
+        for bit in (0x04, 0x10, 0x08, 0x20, 0x01):
+            if status is not None and status & bit:
+                return cls(ERROR_BITS[bit].replace(" ", "_"))
+        return cls.HARDWARE_ERROR
+
+    @property
+    def hardware(self) -> bool:
+        """Whether a servo's hardware error stopped the stream (any of its kinds)."""
+        return self in (StopReason.HARDWARE_ERROR, StopReason.OVERHEATING,
+                        StopReason.ELECTRICAL_SHOCK, StopReason.MOTOR_ENCODER,
+                        StopReason.OVERLOAD, StopReason.INPUT_VOLTAGE)
 
     @property
     def interruption(self) -> bool:
@@ -143,7 +171,11 @@ class StreamConfig:
 
 @dataclass
 class StreamStats:
-    """What a stream did; :meth:`to_dict` gives the ``--stats-json`` keys."""
+    """What a stream did; :meth:`to_dict` gives the ``--stats-json`` keys.
+
+    ``stopped_servo`` (Dynamixel ID) and ``stopped_joint`` name the servo a hardware error
+    or a tracking error stopped the stream at (``None`` and ``""`` otherwise).
+    """
 
     rate_hz_target: float
     cycles: int = 0
@@ -166,6 +198,8 @@ class StreamStats:
     read_mode: str = ""
     stopped_reason: StopReason | None = None
     stop_detail: str = ""
+    stopped_servo: int | None = None
+    stopped_joint: str = ""
     final_torque: TorqueState | None = None
     imu_reads: int = 0
     imu_failures: int = 0

@@ -144,8 +144,10 @@ class Streamer:
 
         Returns:
             The statistics; ``stopped_reason`` is ``"completed"`` or what stopped the stream
-            (``interrupted``, ``terminated``, ``hardware_error``, ``read_failures``,
-            ``tracking_error``, ``port_lost``, ``safety``).
+            (``interrupted``, ``terminated``, a servo's hardware error: ``overheating``,
+            ``overload``, ``input_voltage``, ``electrical_shock``, ``motor_encoder`` or
+            ``hardware_error``; ``read_failures``, ``tracking_error``, ``port_lost``,
+            ``safety``); ``stopped_servo`` and ``stopped_joint`` name the servo concerned.
 
         Raises:
             SafetyError / BusError: before torque is switched on (bad trajectory, servos
@@ -307,6 +309,7 @@ class Streamer:
                 if int(err_ticks.max()) > track_ticks:
                     err = err_ticks * rad_per_tick()
                     j = int(np.argmax(err))
+                    stats.stopped_servo, stats.stopped_joint = group.ids[j], group.names[j]
                     raise _StopError(StopReason.TRACKING_ERROR,
                                 f"{group.label(j)}: tracking error {err[j]:.3f} rad exceeds "
                                 f"{cfg.max_tracking_error_rad} rad")
@@ -319,7 +322,8 @@ class Streamer:
                     raise _StopError(StopReason.READ_FAILURES, f"{failures} reads in a row failed: "
                                      f"{exc}{self._silent_servos()}") from exc
             except ServoHardwareError as exc:
-                raise _StopError(StopReason.HARDWARE_ERROR, str(exc)) from exc
+                stats.stopped_servo, stats.stopped_joint = exc.servo_id, exc.joint or ""
+                raise _StopError(StopReason.for_hardware_status(exc.status), str(exc)) from exc
             except PortError as exc:
                 raise _StopError(StopReason.PORT_LOST, str(exc)) from exc
             except SafetyError as exc:

@@ -145,7 +145,23 @@ def exit_status(stopped_reason: object) -> int:
     """The exit status of a stream that stopped for ``stopped_reason`` (a stop reason).
 
     0 when it ran its course (completed, its duration up, a ``stop`` command), 130 when a
-    signal stopped it, 2 after a fault (including a lost IMU).
+    signal stopped it, 2 after a fault (including a lost IMU and a servo's hardware error:
+    ``overheating``, ``overload``, ``input_voltage``, ``electrical_shock``,
+    ``motor_encoder``, ``hardware_error``).
     """
     reason = str(stopped_reason)
     return 0 if reason in _FINISHED else 130 if reason in _INTERRUPTED else 2
+
+
+def stop_error(stopped_reason: object, detail: str) -> str:
+    """The error line's text of a stream stopped by a fault (after ``error: ``).
+
+    A hardware error's detail names the servo, its joint and the fault itself (``stopped:
+    servo 13 (r_knee) overheating, 81 C > limit 80 C ...``); other faults name the reason
+    first (``stopped (tracking_error): ...``).
+    """
+    from hw.stream_types import StopReason
+
+    if StopReason(str(stopped_reason)).hardware:
+        return f"stopped: {detail}"
+    return f"stopped ({stopped_reason}): {detail}"

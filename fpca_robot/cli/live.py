@@ -15,7 +15,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fpca_robot.cli.common import baud_rate, exit_status, parse_floats, warnings_as_lines
+from fpca_robot.cli.common import (
+    baud_rate,
+    exit_status,
+    parse_floats,
+    stop_error,
+    warnings_as_lines,
+)
 
 __all__ = ["register", "run_live_command"]
 
@@ -172,7 +178,7 @@ def run_live_command(args: argparse.Namespace) -> int:
               f"{report['final_torque']}")
     code = exit_status(report["stopped_reason"])
     if code == 2:
-        _say(f"error: stopped ({report['stopped_reason']}): {report['stop_detail']}")
+        _say(f"error: {stop_error(report['stopped_reason'], report['stop_detail'])}")
     return code
 
 

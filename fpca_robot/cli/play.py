@@ -22,6 +22,7 @@ from fpca_robot.cli.common import (
     baud_rate,
     exit_status,
     int_at_least,
+    stop_error,
     warnings_as_lines,
 )
 from fpca_robot.cli.mock_faults import add_fault_options
@@ -52,8 +53,8 @@ after a fault (hardware error, lost servo, tracking error) torque goes off. Exit
 fault injection on the emulator (--mock only):
   fpca-robot play hold.npz --robot op3 --mock --mock-stall 13 --mock-thermal-tau 0.5
     servo 13 is stalled where it stands; pressing toward its goals it heats until its
-    Overheating shutdown, and the stream stops (hardware_error, naming servo 13 and
-    "overheating") with torque off.
+    Overheating shutdown, and the stream stops with torque off (stopped_reason
+    overheating, stopped_servo 13, stopped_joint r_knee).
 """
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, np.ndarray]:
@@ -181,7 +182,7 @@ def run_play(args: argparse.Namespace) -> int:
               f"{stats.final_torque}")
     code = exit_status(stats.stopped_reason)
     if code == 2:
-        print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
+        print(f"fpca-robot play: error: {stop_error(stats.stopped_reason, stats.stop_detail)}",
               file=sys.stderr)
     elif code == 130:
         print(f"fpca-robot play: {stats.stopped_reason}; torque {stats.final_torque}",

@@ -5,13 +5,14 @@ The stalled servo (a mechanical stop where it stands) presses toward a goal 0.3 
 constant shortened to 0.5 s (``--mock-thermal-tau``; the XM430-W350's own is 100 s, 78 s
 from 35 C to its 80 C limit) it reaches the Temperature Limit in about 0.4 s of stall, the
 firmware's Overheating shutdown drops its torque and sets the Alert bit, and ``play``
-stops: ``stopped_reason`` hardware_error, the detail naming the servo and "overheating",
-torque off, exit 2 with one line.
+stops: ``stopped_reason`` overheating, ``stopped_servo`` and ``stopped_joint`` the servo,
+the detail naming it, its temperature and limit, torque off, exit 2 with one line.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -54,13 +55,17 @@ def test_a_stalled_servo_overheats_and_play_stops_safely(
     captured = capsys.readouterr()
     assert code == 2
     stats = json.loads(stats_path.read_text())
-    assert stats["stopped_reason"] == "hardware_error", stats["stop_detail"]
-    assert f"servo id {servo_id} ({STALLED})" in stats["stop_detail"]
-    assert "overheating" in stats["stop_detail"]
+    assert stats["stopped_reason"] == "overheating", stats["stop_detail"]
+    assert (stats["stopped_servo"], stats["stopped_joint"]) == (servo_id, STALLED)
+    assert re.match(rf"servo {servo_id} \({STALLED}\) overheating, .*limit 80 C.* \(Hardware "
+                    r"Error Status 0x04, on mock at \d+ bps\); torque off until it is rebooted$",
+                    stats["stop_detail"]), stats["stop_detail"]
     assert stats["final_torque"] == "off" and stats["limit_violations_sent"] == 0
     assert stats["cycles"] < 4.0 * 125  # stopped well before the end
     errors = _errors(captured.err)
-    assert len(errors) == 1 and "hardware_error" in errors[0] and "overheating" in errors[0]
+    assert errors == [f"fpca-robot play: error: stopped: {stats['stop_detail']}"]
+    assert captured.out.startswith("overheating: ") and captured.out.rstrip().endswith(
+        "torque off")
 
 
 def test_stall_options_are_checked(hold: tuple[Path, int],

@@ -271,8 +271,10 @@ def test_hardware_error_is_named_and_reboot_clears_it(rig: Rig) -> None:
         vbus.servo(2).inject_overload()
         read = bus.read_present_positions()
         assert read.alert.tolist() == [i == 2 for i in rig.ids]
-        with pytest.raises(ServoHardwareError, match=r"servo id 2 \(j2\).*0x20 \(overload\)"):
+        with pytest.raises(ServoHardwareError, match=r"^servo 2 \(j2\) overload \(Hardware "
+                           r"Error Status 0x20, on .*\); torque off until it is rebooted$") as err:
             bus.raise_for_alerts(read)
+        assert (err.value.servo_id, err.value.status, err.value.joint) == (2, OVERLOAD, "j2")
         assert bus.hardware_errors()[2] == OVERLOAD
         assert bus.read(2, ADDR["torque_enable"], 1) == 0
         bus.reboot(2)

@@ -174,8 +174,10 @@ def test_an_overload_shutdown_stops_the_stream_naming_the_servo() -> None:
             vbus.servo(14).inject_overload()
 
     stats = _run(vbus, *_trajectory(), on_cycle=overload)
-    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
-    assert "servo id 14 (l_knee)" in stats.stop_detail and "overload" in stats.stop_detail
+    assert stats.stopped_reason is StopReason.OVERLOAD
+    assert (stats.stopped_servo, stats.stopped_joint) == (14, "l_knee")
+    assert stats.stop_detail.startswith("servo 14 (l_knee) overload (Hardware Error Status "
+                                        "0x20, on ")
     assert stats.final_torque is TorqueState.OFF
     assert not any(vbus.servo(i).torque for i in GROUP.ids)
     _assert_goal_record_safe(vbus, initial)
@@ -351,9 +353,11 @@ def test_a_stalled_servo_overheats_and_the_stream_stops_naming_it() -> None:
             vbus.servo(13).stall()
 
     stats = _run(vbus, *_trajectory(3.0), on_cycle=stall, max_tracking_error_rad=3.0)
-    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
-    assert "servo id 13 (r_knee)" in stats.stop_detail
-    assert "0x04 (overheating)" in stats.stop_detail and "torque is off" in stats.stop_detail
+    assert stats.stopped_reason is StopReason.OVERHEATING
+    assert (stats.stopped_servo, stats.stopped_joint) == (13, "r_knee")
+    assert stats.stop_detail.startswith("servo 13 (r_knee) overheating, ")
+    assert " limit 80 C" in stats.stop_detail and "Status 0x04" in stats.stop_detail
+    assert stats.stop_detail.endswith("; torque off until it is rebooted")
     assert stats.final_torque is TorqueState.OFF
     assert vbus.servo(13).get("hardware_error_status") == 0x04
     assert vbus.servo(13).get("present_temperature") >= 80
@@ -371,9 +375,10 @@ def test_a_voltage_limit_error_stops_the_stream_though_the_servo_keeps_torque() 
             vbus.servo(12).set_input_voltage(9.0)  # below Min Voltage Limit 9.5 V
 
     stats = _run(vbus, *_trajectory(), on_cycle=brown_out)
-    assert stats.stopped_reason is StopReason.HARDWARE_ERROR
-    assert "servo id 12 (l_hip_pitch)" in stats.stop_detail
-    assert "input voltage" in stats.stop_detail and "keeps its torque" in stats.stop_detail
+    assert stats.stopped_reason is StopReason.INPUT_VOLTAGE
+    assert (stats.stopped_servo, stats.stopped_joint) == (12, "l_hip_pitch")
+    assert "servo 12 (l_hip_pitch) input voltage 9.0 V outside 9.5-16.0 V" in stats.stop_detail
+    assert "keeps its torque" in stats.stop_detail
     assert stats.final_torque is TorqueState.OFF and not vbus.servo(12).torque
 
 
@@ -391,6 +396,15 @@ def test_stop_reasons_and_torque_states_keep_their_json_values() -> None:
                                                        "stop_command", "duration", "imu_lost"]
     assert TorqueState.HOLDING.on and not TorqueState.UNKNOWN.on
     assert StopReason("terminated").interruption and not StopReason.SAFETY.interruption
+    assert StopReason.for_hardware_status(0x24) is StopReason.OVERHEATING  # the worse bit
+    assert StopReason.for_hardware_status(0x21) is StopReason.OVERLOAD
+    assert StopReason.for_hardware_status(0x10) is StopReason.ELECTRICAL_SHOCK
+    assert StopReason.for_hardware_status(0x08) is StopReason.MOTOR_ENCODER
+    assert StopReason.for_hardware_status(None) is StopReason.HARDWARE_ERROR
+    assert StopReason.for_hardware_status(0x40) is StopReason.HARDWARE_ERROR
+    assert all(r.hardware and not r.clean for r in StopReason if r.value in (
+        "overheating", "overload", "input_voltage", "electrical_shock", "motor_encoder"))
+    assert report["stopped_servo"] is None and report["stopped_joint"] == ""
 
 
 def test_request_stop_takes_only_stop_reasons() -> None:
