@@ -19,7 +19,8 @@ import numpy as np
 from fpca_robot.errors import FpcaRobotError, OutputError
 
 __all__ = ["MAX_ARRAY_BYTES", "atomic_path", "atomic_write", "check_destination",
-           "check_npz_sizes", "clear_protected_inputs", "json_ready", "protect_inputs",
+           "check_npz_sizes", "clear_protected_inputs", "json_ready", "npz_read_problem",
+           "protect_inputs",
            "remove_stale_parts", "save_npz_atomic", "umask", "write_error"]
 
 
@@ -244,6 +245,38 @@ def check_npz_sizes(path: str | os.PathLike[str], max_bytes: int = MAX_ARRAY_BYT
             if size > max_bytes:
                 raise ValueError(f"array {name!r} declares shape {tuple(shape)} of {dtype} "
                                  f"({size} bytes), more than the {max_bytes} allowed")
+
+
+def npz_read_problem(path: str | os.PathLike[str], exc: BaseException, what: str) -> str:
+    """Why ``np.load(path, allow_pickle=False)`` (or reading a member) failed, in words.
+
+    numpy takes any file that is neither a zip archive nor a ``.npy`` array for a pickle,
+    and refuses object arrays: those are told apart from plain corruption.
+
+    Args:
+        path: the file.
+        exc: what numpy (or zipfile, zlib) raised.
+        what: the kind of file expected (``"trajectory"``, ``"model"``).
+
+    Returns:
+        The message, starting with ``path``.
+    """
+    text = str(exc)
+    if "pickle" in text.lower():
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(2)
+        except OSError:
+            head = b""
+        if "Object arrays" in text:
+            return (f"{path}: an array in it holds pickled Python objects, which are not "
+                    f"loaded for safety; a {what} file holds plain numbers and strings")
+        if head[:1] == b"\x80":
+            return (f"{path}: holds pickled Python objects, which are not loaded for "
+                    f"safety; expected a {what} .npz file")
+        return (f"{path}: not a {what} .npz file (neither a zip archive nor a .npy "
+                "array)")
+    return f"{path}: not a readable .npz {what} file (corrupt or truncated): {text}"
 
 
 def save_npz_atomic(path: str | os.PathLike[str], **arrays: Any) -> None:

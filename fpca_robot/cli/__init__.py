@@ -17,6 +17,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 __all__ = ["build_parser", "main"]
 
@@ -113,6 +114,19 @@ def _guard_outputs(args: argparse.Namespace) -> None:
             check_destination(value, allow_directory=True)
 
 
+def _source_name(args: argparse.Namespace) -> str:
+    """How a trajectory built from the command's input is named in errors."""
+    found = []
+    for key, value in vars(args).items():
+        if key in _OUTPUT_DESTS:
+            continue
+        for item in value if isinstance(value, (list, tuple)) else (value,):
+            if isinstance(item, (str, os.PathLike)) and \
+                    Path(item).suffix.lower() in (".bvh", ".npz") and Path(item).is_file():
+                found.append(str(item))
+    return f"trajectory made from {found[0]}" if len(found) == 1 else "<trajectory>"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
@@ -120,9 +134,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    from fpca_robot.robot.trajectory import trajectory_source
+
     try:
         _guard_outputs(args)
-        return int(args.func(args))
+        with trajectory_source(_source_name(args)):
+            return int(args.func(args))
     except _diagnosed_errors() as exc:
         print(f"fpca-robot {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from fpca_robot.errors import FpcaRobotError, ModelFileError
 from fpca_robot.fda.basis import Basis
 from fpca_robot.fda.posepca import PosePCA
-from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
+from fpca_robot.fileio import check_npz_sizes, npz_read_problem, save_npz_atomic
 from fpca_robot.model.features import FeatureSpec
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
@@ -142,16 +142,14 @@ def read_npz(path: str, what: str = "model") -> dict[str, NDArray[Any]]:
         check_npz_sizes(path)
         npz = np.load(path, allow_pickle=False)
     except errors as exc:
-        raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "
-                             f"truncated?): {exc}") from exc
+        raise ModelFileError(npz_read_problem(path, exc, what)) from exc
     if not isinstance(npz, np.lib.npyio.NpzFile):
         raise ModelFileError(f"{path}: a single .npy array, not an fpca-robot {what} .npz")
     try:
         with npz:
             return {k: np.asarray(npz[k]) for k in npz.files}
     except errors as exc:
-        raise ModelFileError(f"{path}: not a readable .npz model file (corrupt or "
-                             f"truncated?): {exc}") from exc
+        raise ModelFileError(npz_read_problem(path, exc, what)) from exc
 
 
 @contextmanager
@@ -256,7 +254,7 @@ def _check_values(model: MotionModel, name: str) -> None:
         bad = ~np.isfinite(values) | (values < -1e-9 * max(scale, 1e-300))
         if bad.any():
             i = int(np.argmax(bad))
-            raise ModelFileError(f"{name}: field {key}[{i}] is {values[i]!r}; eigenvalues "
+            raise ModelFileError(f"{name}: field {key}[{i}] is {float(values[i])!r}; eigenvalues "
                                  "must be finite and non-negative")
     for key, values in (("clip_fps", model.fps), ("clip_durations", model.durations)):
         bad = ~np.isfinite(values) | (values <= 0)

@@ -30,7 +30,13 @@ from fpca_robot.motion.bvh_hierarchy import CHANNEL_AXES, parse_hierarchy
 from fpca_robot.motion.motion import Motion, Skeleton
 from fpca_robot.motion.rotations import euler_to_matrix, matrix_to_euler
 
-__all__ = ["format_bvh", "parse_bvh", "read_bvh", "write_bvh"]
+__all__ = ["MAX_POSITION", "MAX_ROTATION_DEG", "format_bvh", "parse_bvh", "read_bvh",
+           "write_bvh"]
+
+MAX_POSITION = 1e7
+"""Largest position channel value accepted [file units] (100 km in centimetres)."""
+MAX_ROTATION_DEG = 1e6
+"""Largest rotation channel value accepted [degrees] (2,778 turns)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -172,6 +178,32 @@ def _raise_bad_value(tokens: list[list[bytes]], filled: NDArray[np.int64], first
     raise MotionFormatError("frame data could not be read as numbers", name, first_line)
 
 
+def _check_ranges(skeleton: Skeleton, values: FloatArray, block: bytes, first_line: int,
+                  name: str) -> None:
+    """Refuse channel values beyond :data:`MAX_POSITION` or :data:`MAX_ROTATION_DEG`.
+
+    Raises:
+        MotionFormatError: naming the line, frame, joint, channel, value and the bound.
+    """
+    channels = [(joint, ch) for joint, layout in zip(skeleton.names, skeleton.channel_layout,
+                                                     strict=True) for ch in layout]
+    if not channels:
+        return
+    bounds = np.array([MAX_ROTATION_DEG if CHANNEL_AXES[ch][0] == "rotation" else MAX_POSITION
+                       for _, ch in channels])
+    bad = np.abs(values) > bounds
+    if not bad.any():
+        return
+    frame, col = (int(v) for v in np.argwhere(bad)[0])
+    joint, channel = channels[col]
+    rows = [k for k, line in enumerate(block.split(b"\n")) if line.split()]
+    what = "an angle in degrees" if bounds[col] == MAX_ROTATION_DEG else \
+        "a position in the file's length unit"
+    raise MotionFormatError(f"frame {frame}, joint {joint!r}, channel {channel}: "
+                            f"{float(values[frame, col]):g} is beyond +-{bounds[col]:g}; "
+                            f"expected {what}", name, first_line + rows[frame])
+
+
 def _to_motion(skeleton: Skeleton, values: FloatArray, fps: float, name: str) -> Motion:
     """Local rotations and translations from the frame values (T, C)."""
     n_frames, n_joints = values.shape[0], skeleton.n_joints
@@ -230,6 +262,7 @@ def parse_bvh(text: str | bytes, name: str = "<bvh>", *, unit_m: float | None = 
     n_channels = sum(len(layout) for layout in skeleton.channel_layout)
     values = _frame_values(data[data_start:], _line_of(data, data_start), n_frames,
                            n_channels, frames_line, name)
+    _check_ranges(skeleton, values, data[data_start:], _line_of(data, data_start), name)
     motion = _to_motion(skeleton, values, fps, name)
     if unit_m is None or up_axis is None:
         guessed_unit, guessed_up = guess_unit_and_up(motion, up_axis)

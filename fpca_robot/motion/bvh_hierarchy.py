@@ -7,7 +7,11 @@ import numpy as np
 from fpca_robot.errors import MotionFormatError
 from fpca_robot.motion.motion import Skeleton
 
-__all__ = ["CHANNEL_AXES", "MAX_DEPTH", "parse_hierarchy"]
+__all__ = ["CHANNEL_AXES", "MAX_DEPTH", "MAX_OFFSET", "parse_hierarchy"]
+
+MAX_OFFSET = 1e6
+"""Largest bone offset component accepted [file units] (10 km in centimetres, 1,000 km in
+metres; larger values are corruption, and would overflow the kinematics)."""
 
 CHANNEL_AXES: dict[str, tuple[str, int]] = {
     f"{a}{kind}": (kind, i) for kind in ("position", "rotation") for i, a in enumerate("XYZ")
@@ -60,7 +64,7 @@ class _Tokens:
             raise MotionFormatError(f"expected {word!r}, found {tok!r}", self.name, line)
         return line
 
-    def number(self, what: str) -> float:
+    def number(self, what: str, bound: float | None = None) -> float:
         tok, line = self.next(what)
         try:
             value = float(tok)
@@ -69,11 +73,15 @@ class _Tokens:
                                     line) from None
         if not np.isfinite(value):
             raise MotionFormatError(f"{what}: {tok!r} is not finite", self.name, line)
+        if bound is not None and abs(value) > bound:
+            raise MotionFormatError(f"{what}: {tok} is beyond +-{bound:g}; expected a bone "
+                                    "offset in the file's length unit (cm, inches or m)",
+                                    self.name, line)
         return value
 
     def offset(self, joint: str) -> list[float]:
         self.expect("OFFSET")
-        return [self.number(f"OFFSET {axis} of {joint}") for axis in "XYZ"]
+        return [self.number(f"OFFSET {axis} of {joint}", MAX_OFFSET) for axis in "XYZ"]
 
 
 class _Builder:
@@ -181,10 +189,17 @@ def parse_hierarchy(text: str, name: str, motion_line: int | None = None) -> Ske
     builder.joint(root, line, -1)
     if tokens.pos < len(tokens.items):
         tok, line = tokens.items[tokens.pos]
-        what = "a second ROOT (only one skeleton per file is supported)" if tok == "ROOT" \
-            else f"{tok!r}"
-        raise MotionFormatError(f"after the root joint's closing '}}': found {what}; "
-                                "expected MOTION", name, line)
+        if tok == "MOTION":
+            problem = ("MOTION shares its line with other text; expected the MOTION "
+                       "keyword alone on its line")
+        elif tok.upper() == "MOTION":
+            problem = f"found {tok!r}; expected the keyword MOTION, in capitals"
+        elif tok == "ROOT":
+            problem = ("found a second ROOT (only one skeleton per file is supported); "
+                       "expected the MOTION line")
+        else:
+            problem = f"found {tok!r}; expected the MOTION line"
+        raise MotionFormatError(f"after the root joint's closing '}}': {problem}", name, line)
     orders = [_orders(layout) for layout in builder.layouts]
     return Skeleton(
         names=tuple(builder.names),

@@ -251,13 +251,15 @@ def parse_robot_file(path: Path, *, require_mjcf: bool = True) -> RobotConfig:
     files: dict[str, Path | None] = {"mjcf": None, "scene": None}
     for key in files:
         if key in robot.data:
+            where = robot.string(key)  # its own error already names the file and key
             try:
-                files[key] = resolve_resource(robot.string(key), path.parent)
+                files[key] = resolve_resource(where, path.parent)
             except ValueError as exc:
                 raise robot.error(key, str(exc)) from None
             found = files[key]
             if require_mjcf and found is not None and not found.is_file():
-                raise robot.error(key, f"file {found} not found")
+                raise robot.error(key, f"{found} is not a file" if found.exists()
+                                  else f"file {found} not found")
     limits = _Table(path, "limits", top.data.get("limits", {}),
                     {"velocity_margin", "torque_margin"})
     margins = {}

@@ -18,10 +18,13 @@ Readers check every shape, finiteness and the names, and raise
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import zipfile
 import zlib
+from collections.abc import Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import TrajectoryFileError
-from fpca_robot.fileio import check_npz_sizes, save_npz_atomic
+from fpca_robot.fileio import check_npz_sizes, npz_read_problem, save_npz_atomic
 
 MAX_DURATION_S = 3600.0
 """Longest trajectory accepted [s] (an hour; longer ones are refused before any work)."""
@@ -39,11 +42,27 @@ MAX_ANGLE_RAD = 8 * math.pi
 MIN_FPS, MAX_FPS = 0.1, 10_000.0
 """Frame rates accepted [Hz]."""
 
-__all__ = ["Trajectory", "load_trajectory", "save_trajectory"]
+__all__ = ["Trajectory", "load_trajectory", "save_trajectory", "trajectory_source"]
 
 FloatArray = NDArray[np.float64]
 
 _QUAT_NORM_TOL = 1e-3
+_SOURCE: ContextVar[str] = ContextVar("trajectory_source", default="<trajectory>")
+
+
+@contextlib.contextmanager
+def trajectory_source(name: str) -> Iterator[None]:
+    """Within the block, a trajectory built in memory names ``name`` in its errors.
+
+    A trajectory made from an input (a retargeted BVH, a root estimate) that fails its
+    checks then says where it came from (e.g. ``"trajectory made from walk.bvh"``) rather
+    than ``<trajectory>``. The command line sets it to the command's input file.
+    """
+    token = _SOURCE.set(name)
+    try:
+        yield
+    finally:
+        _SOURCE.reset(token)
 
 
 def _first_bad_row(arr: FloatArray) -> int:
@@ -98,7 +117,7 @@ def _check(where: str, t: FloatArray, q: FloatArray, names: tuple[str, ...], fps
     if n > 1 and np.any(np.diff(t) <= 0):
         k = int(np.argmax(np.diff(t) <= 0))
         raise TrajectoryFileError(f"{where}: field 't' is not strictly increasing at sample "
-                                  f"{k + 1} ({t[k]!r} then {t[k + 1]!r})")
+                                  f"{k + 1} ({float(t[k])!r} then {float(t[k + 1])!r})")
     if not np.all(np.isfinite(q)):
         row = _first_bad_row(q)
         col = int(np.argmax(~np.isfinite(q[row])))
@@ -155,9 +174,10 @@ class Trajectory:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.asarray(value, dtype=np.float64))
-        _check("<trajectory>", self.t, self.q, self.joint_names, self.fps, self.root_pos,
+        where = _SOURCE.get()
+        _check(where, self.t, self.q, self.joint_names, self.fps, self.root_pos,
                self.root_quat)
-        _check_offset("<trajectory>", self.goal_offset, self.q.shape)
+        _check_offset(where, self.goal_offset, self.q.shape)
 
     @property
     def goals(self) -> FloatArray:
@@ -201,9 +221,14 @@ class Trajectory:
                            f"{', '.join(self.joint_names)}") from None
 
     def check_joint_names(self, expected: tuple[str, ...] | list[str],
-                          where: str = "<trajectory>") -> None:
-        """Raise :class:`TrajectoryFileError` unless the joints are ``expected``, in order."""
+                          where: str | None = None) -> None:
+        """Raise :class:`TrajectoryFileError` unless the joints are ``expected``, in order.
+
+        ``where`` names the trajectory in the message (default: see
+        :func:`trajectory_source`).
+        """
         expected = tuple(expected)
+        where = _SOURCE.get() if where is None else where
         if self.joint_names == expected:
             return
         missing = [n for n in expected if n not in self.joint_names]
@@ -268,7 +293,7 @@ def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
         check_npz_sizes(path)
         data = np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
-        raise TrajectoryFileError(f"{where}: not a readable .npz trajectory ({exc})") from None
+        raise TrajectoryFileError(npz_read_problem(where, exc, "trajectory")) from None
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise TrajectoryFileError(f"{where}: not an .npz archive of named arrays")
     with data:
@@ -299,7 +324,9 @@ def load_trajectory(path: str | os.PathLike[str]) -> Trajectory:
         except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             if isinstance(exc, TrajectoryFileError):
                 raise
-            raise TrajectoryFileError(f"{where}: unreadable field ({exc})") from None
+            problem = npz_read_problem(where, exc, "trajectory")
+            raise TrajectoryFileError(problem if "pickle" in problem else
+                                      f"{where}: unreadable field ({exc})") from None
     _check(where, t, q, names, fps, root_pos, root_quat)
     _check_offset(where, offset, q.shape)
     return Trajectory(t, q, names, fps, root_pos, root_quat, offset)

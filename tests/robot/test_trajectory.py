@@ -130,7 +130,8 @@ def test_pickled_object_array_refused(tmp_path: Path) -> None:
 def test_not_an_npz_and_missing_file(tmp_path: Path) -> None:
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip at all")
-    with pytest.raises(TrajectoryFileError, match="junk.npz: not a readable .npz"):
+    with pytest.raises(TrajectoryFileError, match="junk.npz: not a trajectory .npz file "
+                       r"\(neither a zip archive nor a .npy array\)"):
         load_trajectory(junk)
     with pytest.raises(TrajectoryFileError, match="no such trajectory file"):
         load_trajectory(tmp_path / "absent.npz")
