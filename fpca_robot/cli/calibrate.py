@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fpca_robot.cli.common import baud_rate, warnings_as_lines
+from fpca_robot.cli.common import baud_rate, check_robot_model, warnings_as_lines
 from fpca_robot.errors import ConfigError
 
 __all__ = ["register", "run_calibrate", "verify_by_moving"]
@@ -168,6 +168,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from hw.units import ServoGroup
 
     robot = load_robot(args.robot, require_mjcf=False)
+    check_robot_model(robot, "calibrate")
     out = _destination(args, robot)
     reference = _reference(robot)
     group = ServoGroup(robot.servo_specs())

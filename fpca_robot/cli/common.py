@@ -12,9 +12,14 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-__all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "expand_folders",
-           "float_in", "int_at_least", "parse_floats", "warnings_as_lines"]
+if TYPE_CHECKING:
+    from fpca_robot.robot.config import RobotConfig
+
+__all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "check_robot_model",
+           "exit_status", "expand_folders", "float_in", "int_at_least", "parse_floats",
+           "stop_error", "warnings_as_lines"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -99,6 +104,22 @@ def warnings_as_lines(command: str) -> Iterator[None]:
         finally:
             for w in caught:
                 print(f"fpca-robot {command}: warning: {w.message}", file=sys.stderr)
+
+
+def check_robot_model(robot: RobotConfig, command: str) -> None:
+    """Check a robot config against its MJCF where there is one, else say so in one line.
+
+    For the commands that drive the servos without simulating them (``play``,
+    ``mock-bus``, ``calibrate``); see :func:`fpca_robot.robot.scene.check_where_modelled`.
+
+    Raises:
+        sim.errors.ModelMismatchError: the config disagrees with its MJCF.
+    """
+    from fpca_robot.robot.scene import check_where_modelled
+
+    note = check_where_modelled(robot)
+    if note is not None:
+        print(f"fpca-robot {command}: note: {note}", file=sys.stderr)
 
 
 def baud_rate(text: str) -> int:

@@ -15,7 +15,7 @@ import time
 from collections.abc import Iterator
 from types import FrameType
 
-from fpca_robot.cli.common import add_calibration_option
+from fpca_robot.cli.common import add_calibration_option, check_robot_model
 from fpca_robot.cli.mock_faults import add_fault_options
 from fpca_robot.errors import ConfigError
 
@@ -70,6 +70,7 @@ def _servos_from_args(args: argparse.Namespace) -> tuple[list[tuple[int, str]], 
             raise ConfigError(f"--robot needs fpca_robot.robot.config: {exc}") from exc
         robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
                            beside=True)
+        check_robot_model(robot, "mock-bus")
         servos = [(joint.id, joint.model) for joint in robot.joints]
         if baud is None:
             baud = robot.bus.baudrate

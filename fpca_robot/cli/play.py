@@ -20,6 +20,7 @@ import numpy as np
 from fpca_robot.cli.common import (
     add_calibration_option,
     baud_rate,
+    check_robot_model,
     exit_status,
     int_at_least,
     stop_error,
@@ -66,6 +67,7 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, np.ndarray]
     traj = load_trajectory(args.trajectory)
     robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
                        beside=True)
+    check_robot_model(robot, "play")
     specs = {s.name: s for s in robot.servo_specs()}
     unknown = [n for n in traj.joint_names if n not in specs]
     if unknown:

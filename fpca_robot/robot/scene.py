@@ -23,8 +23,8 @@ from fpca_robot.errors import ConfigError, TrajectoryFileError
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 
-__all__ = ["Prepared", "RobotScene", "Variant", "check_against_mjcf", "compiled", "prepare",
-           "robot_scene"]
+__all__ = ["Prepared", "RobotScene", "Variant", "check_against_mjcf", "check_where_modelled",
+           "compiled", "prepare", "robot_scene"]
 
 FloatArray = NDArray[np.float64]
 
@@ -134,6 +134,38 @@ def check_against_mjcf(config: RobotConfig) -> dict[str, Any]:
                                              lower, upper, label=str(config.scene_path))
     return {"model_check": "ok", "total_mass_kg": float(mujoco.mj_getTotalmass(model)),
             "mjcf_joints": len(sim_model.hinge_joint_names(model))}
+
+
+def check_where_modelled(config: RobotConfig) -> str | None:
+    """:func:`check_against_mjcf` for the commands that need no model (``play``...).
+
+    A robot on the bus needs no MJCF, so a missing one is not an error; but where the
+    config names an MJCF that exists and MuJoCo imports, the config gets the same check
+    as for every other command (an axis or range that disagrees is refused).
+
+    Returns:
+        ``None`` when checked; else one line saying what was not checked and why (the
+        MJCF or the scene is missing, or MuJoCo is not installed).
+
+    Raises:
+        sim.errors.ModelMismatchError / SimError: as :func:`check_against_mjcf`.
+    """
+    import dataclasses
+
+    mjcf = config.mjcf_path
+    if not mjcf.is_file():
+        return (f"{mjcf}: MJCF model not found, so the config's joints, ranges and axes are "
+                "not checked against it")
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return f"mujoco is not installed, so the config is not checked against {mjcf}"
+    scene = config.scene_path
+    if scene is not None and not scene.is_file():
+        check_against_mjcf(dataclasses.replace(config, scene=None))
+        return f"{scene}: scene not found; the config is checked against {mjcf} only"
+    check_against_mjcf(config)
+    return None
 
 
 def robot_scene(config: RobotConfig) -> RobotScene:
