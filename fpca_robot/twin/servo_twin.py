@@ -203,14 +203,18 @@ class ServoTwin:
         self._state = list(zip(d.qpos[self._qadr].tolist(), d.qvel[self._dadr].tolist(),
                                d.actuator_force[self._act].tolist(), strict=True))
 
+    def _joint_angle(self, j: int, actual: Any) -> Any:
+        """Joint ``j``'s angle [rad] at physical shaft position(s) ``actual`` [ticks]."""
+        return self.direction[j] * ((actual - 2048) * (2 * math.pi / 4096)
+                                    - self.offset_rad[j])
+
     def _apply_servo_commands(self) -> None:
         m, d = self.model, self.data
         for j, servo in enumerate(self.servos):
             mem = servo.mem
             a = self._act[j]
-            ticks = self._shafts[j].goal_actual()  # through Homing Offset and reverse mode
-            d.ctrl[a] = self.direction[j] * ((ticks - 2048) * (2 * math.pi / 4096)
-                                             - self.offset_rad[j])
+            # through Homing Offset and reverse mode
+            d.ctrl[a] = self._joint_angle(j, self._shafts[j].goal_actual())
             on = mem[64] == 1 and mem[11] in _POSITION_MODES
             scale = (mem[84] | mem[85] << 8) / self._p_default[j] if on else 0.0
             m.actuator_gainprm[a, 0] = self._kp[j] * scale
@@ -305,6 +309,9 @@ class ServoTwin:
     def tracking_errors(self) -> tuple[FloatArray, FloatArray]:
         """Recorded joint angle minus the goal last written before it, per joint.
 
+        Goals are read through each servo's register frame (Homing Offset and Drive Mode
+        reverse, as its present positions), so both are joint angles.
+
         Returns:
             ``(t [s], error [rad])`` of shapes (N,) and (N, J), at the recorder's times
             from the first goal written to any servo; an error is NaN before that joint's
@@ -322,9 +329,8 @@ class ServoTwin:
             if not hist:
                 continue
             gt = np.array([h[0] for h in hist]) - self.start_time - self._time_slip
-            ticks = np.array([h[1] for h in hist], dtype=np.float64)
-            goal = self.direction[j] * ((ticks - 2048) * (2 * math.pi / 4096)
-                                        - self.offset_rad[j])
+            ticks = np.array([h[1] for h in hist], dtype=np.float64)  # register frame
+            goal = self._joint_angle(j, self._shafts[j].to_actual(ticks))
             k = np.searchsorted(gt, t, side="right") - 1
             ok = k >= 0
             err[ok, j] = q_sim[ok, j] - goal[k[ok]]

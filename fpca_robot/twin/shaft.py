@@ -89,8 +89,16 @@ class TwinShaft(ShaftModel):
 
     def goal_actual(self) -> float:
         """Goal Position (116) as a physical shaft position [ticks] (through the frame)."""
+        return float(self.to_actual(_I32.unpack_from(self.mem, 116)[0]))
+
+    def to_actual(self, ticks: NDArray[np.float64] | float) -> NDArray[np.float64] | float:
+        """Register positions [ticks] (Goal or Present Position) as physical shaft positions.
+
+        Through the servo's frame now (Homing Offset and Drive Mode are EEPROM items, set
+        with torque off before the servo is driven).
+        """
         sign, offset = frame_of(self.mem)
-        return sign * (_I32.unpack_from(self.mem, 116)[0] - offset)
+        return sign * (ticks - offset)
 
     @property
     def pos(self) -> float:

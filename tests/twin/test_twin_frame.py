@@ -99,3 +99,31 @@ def test_the_twin_models_the_wire_by_default(robot: RobotConfig) -> None:
     # request 14 bytes, Return Delay Time 250 (500 us), reply 15 bytes at 2 Mbps
     assert twin.bus.now() - t0 >= 29 * 10 / 2e6 + 500e-6 - 1e-9
     assert np.isfinite(twin.joint_positions()).all()
+
+
+def test_tracking_errors_read_goals_in_the_register_frame(robot: RobotConfig) -> None:
+    """A goal written through a Homing Offset and reverse mode is tracked as the joint angle
+    it commands: the error is as small as for a servo in the factory frame."""
+    twin = ServoTwin(robot.joint_names, [j.id for j in robot.joints],
+                     initial_q=robot.standing_q(), wire_model=False, record_every_s=0.01)
+    link = _Sdk(twin)
+    moved = {robot.index(JOINT): (500, 0x01), robot.index("head_tilt"): (0, 0x00)}
+    for j, (offset, drive) in moved.items():
+        sid = twin.servo_ids[j]
+        link.write(sid, OFFSET, 4, offset)
+        link.write(sid, DRIVE, 1, drive)
+        link.write(sid, MODE, 1, 4)  # Extended Position: a reversed position may be < 0
+        link.write(sid, TORQUE, 1, 1)
+        # 150 ticks past where the joint stands, in the servo's own frame
+        link.write(sid, GOAL, 4, link.read(sid, PRESENT_POS, 4) + 150)
+    link.wait(twin.servo_ids[robot.index(JOINT)], 1.0)
+    t, err = twin.tracking_errors()
+    assert t.size > 50
+    for j in moved:
+        settled = np.abs(err[-20:, j])
+        assert np.isfinite(settled).all() and settled.max() < math.radians(2.0), (j, settled)
+    # the reverse-mode goal turned its joint down, the factory-frame one up
+    q = twin.joint_positions() - robot.standing_q()
+    step = 150 * 2 * math.pi / 4096
+    assert q[robot.index(JOINT)] == pytest.approx(-step, abs=math.radians(2.0))
+    assert q[robot.index("head_tilt")] == pytest.approx(step, abs=math.radians(2.0))
