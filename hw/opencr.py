@@ -51,8 +51,8 @@ from typing import NamedTuple
 
 from hw.control_table import BAUD_RATES
 from hw.errors import BusError
-from hw.protocol import ErrorCode, Instruction, PacketError
-from hw.protocol_forms import parse_read_params, parse_write_params
+from hw.instruction_dispatch import FACTORY_RESET_OPTIONS, InstructionDispatch
+from hw.protocol import ErrorCode, Instruction
 
 __all__ = ["FIRMWARE", "ITEMS", "MODEL_NUMBER", "OPENCR_ID", "OpenCrEmulator", "OpenCrItem",
            "imu_from_registers"]
@@ -106,8 +106,6 @@ _SIZE = 51
 _EEPROM_END = 24
 _IMU = struct.Struct("<9h")  # gyro x y z, acc x y z, roll pitch yaw (32..49)
 _BY_ADDRESS = {it.address: (name, it) for name, it in ITEMS.items()}
-_READS = (Instruction.READ, Instruction.SYNC_READ, Instruction.BULK_READ,
-          Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ)
 
 
 def _i16(value: float) -> int:
@@ -123,8 +121,11 @@ def imu_from_registers(raw: bytes) -> tuple[tuple[float, float, float], ...]:
     return gyro, acc, rpy  # type: ignore[return-value]
 
 
-class OpenCrEmulator:
+class OpenCrEmulator(InstructionDispatch):
     """The OpenCR sub-controller (see the module docstring).
+
+    It answers the instructions every device answers alike
+    (:class:`~hw.instruction_dispatch.InstructionDispatch`; Status Return Level at 16).
 
     Args:
         servo_id: its ID (200 on the OP3).
@@ -135,6 +136,7 @@ class OpenCrEmulator:
     """
 
     fast_read = True
+    _srl_address = 16
 
     def __init__(self, servo_id: int = OPENCR_ID):
         if not 0 <= servo_id <= 252:
@@ -263,12 +265,6 @@ class OpenCrEmulator:
         """No hardware errors: the error as it is."""
         return error
 
-    def replies_to(self, instruction: int) -> bool:
-        """Status Return Level: 0 Ping only, 1 and reads, 2 all."""
-        if instruction == Instruction.PING:
-            return True
-        return self.mem[16] >= (1 if instruction in _READS else 2)
-
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         """``(error, data)`` of a Read."""
         if length == 0:
@@ -277,7 +273,8 @@ class OpenCrEmulator:
             return ErrorCode.ACCESS, b""
         return ErrorCode.NONE, bytes(self.mem[address:address + length])
 
-    def _check(self, address: int, data: bytes) -> int:
+    def check_write(self, address: int, data: bytes) -> int:
+        """The error code a write of ``data`` at ``address`` gets (nothing written)."""
         end = address + len(data)
         if not data or end > _SIZE:
             return ErrorCode.DATA_LENGTH if not data else ErrorCode.ACCESS
@@ -296,7 +293,7 @@ class OpenCrEmulator:
 
     def write(self, address: int, data: bytes, now: float) -> int:
         """A checked write; returns the error code."""
-        err = self._check(address, bytes(data))
+        err = self.check_write(address, bytes(data))
         if not err:
             with self.lock:
                 self.mem[address:address + len(data)] = data
@@ -315,36 +312,9 @@ class OpenCrEmulator:
             return None
         return self.read(address, length)
 
-    def execute(self, instruction: int, params: bytes, now: float) -> tuple[int, bytes]:
-        """Execute a unicast or broadcast instruction: ``(error, reply params)``."""
-        try:
-            if instruction == Instruction.PING:
-                return ErrorCode.NONE, bytes((self.mem[0], self.mem[1], self.mem[2]))
-            if instruction == Instruction.READ:
-                return self.read(*parse_read_params(params))
-            if instruction == Instruction.WRITE:
-                return self.write(*parse_write_params(params), now), b""
-            if instruction == Instruction.REG_WRITE:
-                address, data = parse_write_params(params)
-                err = self._check(address, data)
-                if not err:
-                    self._registered = (address, data)
-                return err, b""
-            if instruction == Instruction.ACTION:
-                if self._registered is None:
-                    return ErrorCode.INSTRUCTION, b""
-                address, data = self._registered
-                self._registered = None
-                return self.write(address, data, now), b""
-            if instruction == Instruction.REBOOT:
-                return ErrorCode.NONE, b""
-            if instruction == Instruction.FACTORY_RESET:
-                if len(params) != 1 or params[0] not in (0x01, 0x02, 0xFF):
-                    return ErrorCode.DATA_RANGE, b""
-                return ErrorCode.NONE, b""
-        except PacketError:
-            return ErrorCode.DATA_LENGTH, b""
-        return ErrorCode.INSTRUCTION, b""
+    def ping_params(self) -> bytes:
+        """Ping's answer: model number and firmware version."""
+        return bytes((self.mem[0], self.mem[1], self.mem[2]))
 
     def after_reply(self, instruction: int, params: bytes, now: float) -> None:
         """Reboot (RAM to defaults, IMU kept) and Factory Reset."""
@@ -353,7 +323,7 @@ class OpenCrEmulator:
             self._defaults(eeprom=False)
             self.mem[32:50] = imu
         elif instruction == Instruction.FACTORY_RESET and len(params) == 1 \
-                and params[0] in (0x01, 0x02, 0xFF):
+                and params[0] in FACTORY_RESET_OPTIONS:
             keep_id, keep_baud = self.mem[3], self.mem[4]
             self._defaults(eeprom=True)
             if params[0] in (0x01, 0x02):

@@ -12,8 +12,8 @@ Hardware Error Status is non-zero, and Status Return Level (68: 0 Ping only, 1 a
 from __future__ import annotations
 
 from hw.control_table import X_ADDRESS
-from hw.protocol import ErrorCode, Instruction, PacketError
-from hw.protocol_forms import parse_read_params, parse_write_params
+from hw.instruction_dispatch import FACTORY_RESET_OPTIONS, InstructionDispatch
+from hw.protocol import ErrorCode, Instruction
 from hw.servo_frame import fold, frame_of
 from hw.servo_memory import ServoMemory
 from hw.servo_motion import ShaftModel
@@ -24,12 +24,17 @@ _A = X_ADDRESS
 _SRL, _REGISTERED = _A["status_return_level"], _A["registered_instruction"]
 _HW_ERROR, _FIRMWARE = _A["hardware_error_status"], _A["firmware_version"]
 _CLEAR_KEY = bytes((0x01, 0x44, 0x58, 0x4C, 0x22))
-_READ_CODES = frozenset((Instruction.READ, Instruction.SYNC_READ, Instruction.BULK_READ,
-                         Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ))
 
 
-class ServoInstructions(ServoMemory):
-    """Instruction handling of one servo (completed by the servo emulator)."""
+class ServoInstructions(ServoMemory, InstructionDispatch):
+    """Instruction handling of one servo (completed by the servo emulator).
+
+    The instructions every device answers alike are
+    :class:`~hw.instruction_dispatch.InstructionDispatch`'s; a servo adds Clear, the Alert
+    bit and its part of Sync / Bulk reads and writes.
+    """
+
+    _srl_address = _SRL
 
     fast_read: bool
     shaft: ShaftModel
@@ -40,14 +45,6 @@ class ServoInstructions(ServoMemory):
 
     def advance(self, now: float) -> None:
         """Catch up with time ``now`` [s] (the servo's)."""
-        raise NotImplementedError
-
-    def read(self, address: int, length: int) -> tuple[int, bytes]:
-        """A Read (the servo's, with the present values brought up to date)."""
-        raise NotImplementedError
-
-    def write(self, address: int, data: bytes, now: float) -> int:
-        """A checked Write (the servo's)."""
         raise NotImplementedError
 
     def reboot(self, now: float) -> None:
@@ -96,70 +93,38 @@ class ServoInstructions(ServoMemory):
         error, data = self.read(address, length)
         return ((error | 0x80) if mem[_HW_ERROR] else error), data
 
-    def execute(self, instruction: int, params: bytes, now: float) -> tuple[int, bytes]:
-        """Execute a unicast or broadcast instruction (not the Sync/Bulk forms).
+    def ping_params(self) -> bytes:
+        """Ping's answer: model number and firmware version."""
+        model = self._raw("model_number")
+        return bytes((model & 0xFF, model >> 8, self.mem[_FIRMWARE]))
 
-        Returns:
-            ``(error, reply_params)``; the caller decides whether a reply is sent.
-        """
-        try:
-            if instruction == Instruction.PING:
-                model = self._raw("model_number")
-                return ErrorCode.NONE, bytes((model & 0xFF, model >> 8, self.mem[_FIRMWARE]))
-            if instruction == Instruction.READ:
-                return self.read(*parse_read_params(params))
-            if instruction == Instruction.WRITE:
-                return self.write(*parse_write_params(params), now), b""
-            if instruction == Instruction.REG_WRITE:
-                address, data = parse_write_params(params)
-                err = self.check_write(address, data)
-                if not err:
-                    self._registered = (address, data)
-                    self.mem[_REGISTERED] = 1
-                return err, b""
-            if instruction == Instruction.ACTION:
-                if self._registered is None:
-                    return ErrorCode.INSTRUCTION, b""
-                address, data = self._registered
-                self._registered = None
-                self.mem[_REGISTERED] = 0
-                return self.write(address, data, now), b""
-            if instruction in (Instruction.REBOOT, Instruction.FACTORY_RESET):
-                if instruction == Instruction.FACTORY_RESET and (
-                        len(params) != 1 or params[0] not in (0x01, 0x02, 0xFF)):
-                    return (ErrorCode.DATA_LENGTH if len(params) != 1
-                            else ErrorCode.DATA_RANGE), b""
-                return ErrorCode.NONE, b""
-            if instruction == Instruction.CLEAR:
-                if params != _CLEAR_KEY:
-                    return ErrorCode.DATA_RANGE, b""
-                if self.shaft.vel != 0.0:
-                    return ErrorCode.RESULT_FAIL, b""
-                self._set("present_position", round(fold(
-                    self.shaft.pos, frame_of(self.mem), self.spec.ticks_per_rev)))
-                self.shaft.publish()
-                return ErrorCode.NONE, b""
-        except PacketError:
-            return ErrorCode.DATA_LENGTH, b""
-        return ErrorCode.INSTRUCTION, b""
+    def registered(self, flag: bool) -> None:
+        """Registered Instruction (69) shows a stored Reg Write."""
+        self.mem[_REGISTERED] = int(flag)
+
+    def execute_own(self, instruction: int, params: bytes,
+                    now: float) -> tuple[int, bytes] | None:
+        """Clear: the multi-turn position back to one turn (Result Fail while moving)."""
+        if instruction != Instruction.CLEAR:
+            return None
+        if params != _CLEAR_KEY:
+            return ErrorCode.DATA_RANGE, b""
+        if self.shaft.vel != 0.0:
+            return ErrorCode.RESULT_FAIL, b""
+        self._set("present_position", round(fold(
+            self.shaft.pos, frame_of(self.mem), self.spec.ticks_per_rev)))
+        self.shaft.publish()
+        return ErrorCode.NONE, b""
 
     def after_reply(self, instruction: int, params: bytes, now: float) -> None:
         """Effects that follow the reply: Reboot and Factory Reset."""
         if instruction == Instruction.REBOOT:
             self.reboot(now)
         elif instruction == Instruction.FACTORY_RESET and len(params) == 1 \
-                and params[0] in (0x01, 0x02, 0xFF):
+                and params[0] in FACTORY_RESET_OPTIONS:
             self._factory_reset(params[0])
             self.reboot(now)
 
     def error_byte(self, error: int) -> int:
         """``error`` with the Alert bit added while a hardware error is present."""
         return (error | ErrorCode.ALERT) if self.mem[_HW_ERROR] else error
-
-    def replies_to(self, instruction: int) -> bool:
-        """Whether Status Return Level lets this servo answer ``instruction``."""
-        if instruction == Instruction.PING:
-            return True
-        if instruction in _READ_CODES:
-            return self.mem[_SRL] >= 1
-        return self.mem[_SRL] >= 2
