@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import validation_cases as cases
 
 from fpca_robot.cli import main
 from fpca_robot.errors import ModelFileError, TrajectoryFileError
@@ -45,11 +46,8 @@ def test_the_command_line_names_its_input_in_built_trajectories(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import fpca_robot.robot.root_estimate as root_estimate
 
-    robot = load_robot(OP3, require_mjcf=False)
-    t = np.arange(0.0, 0.5, 0.01)
-    path = tmp_path / "t.npz"
-    np.savez(path, t=t, q=np.tile(robot.standing_q(), (t.size, 1)),
-             joint_names=np.array(robot.joint_names), fps=np.float64(100))
+    path = cases.save_case(tmp_path / "t.npz",
+                           cases.standing(load_robot(OP3, require_mjcf=False), seconds=0.5))
     real = root_estimate.trajectory_with_root
 
     def broken(traj: Trajectory, root: np.ndarray) -> Trajectory:

@@ -11,8 +11,8 @@ import io
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
-import numpy as np
 import pytest
+import validation_cases as cases
 
 from fpca_robot.cli import main
 from fpca_robot.robot import load_robot
@@ -38,12 +38,8 @@ def _config(tmp_path: Path, *, axis: str | None = None, mjcf: str | None = None)
 
 @pytest.fixture()
 def traj(tmp_path: Path) -> Path:
-    robot = load_robot(OP3, require_mjcf=False)
-    t = np.arange(0.0, 0.2, 0.01)
-    path = tmp_path / "t.npz"
-    np.savez(path, t=t, q=np.tile(robot.standing_q(), (t.size, 1)),
-             joint_names=np.array(robot.joint_names), fps=np.float64(100))
-    return path
+    return cases.save_case(tmp_path / "t.npz",
+                           cases.standing(load_robot(OP3, require_mjcf=False), seconds=0.2))
 
 
 def _run(argv: list[str]) -> tuple[int, list[str]]:
