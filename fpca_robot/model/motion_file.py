@@ -26,9 +26,9 @@ from fpca_robot.model.features import FeatureSpec
 from fpca_robot.model.motion_model import MotionModel
 from fpca_robot.model.options import MotionFitOptions, options_arrays, read_options
 
-__all__ = ["FORMAT", "VERSION", "check_shapes", "clip_arrays", "clip_fields", "fpca_arrays",
-           "fpca_fields", "float_fields", "load_model", "model_fields", "read_npz", "save_model",
-           "shared_shapes"]
+__all__ = ["FORMAT", "MAX_MODEL_VALUE", "VERSION", "check_shapes", "clip_arrays", "clip_fields",
+           "fpca_arrays", "fpca_fields", "float_fields", "load_model", "model_fields",
+           "read_npz", "save_model", "shared_shapes"]
 
 FORMAT = "fpca-robot-model"
 VERSION = 1
@@ -147,9 +147,31 @@ def read_npz(path: str, what: str = "model") -> dict[str, NDArray[Any]]:
         raise ModelFileError(f"{path}: a single .npy array, not an fpca-robot {what} .npz")
     try:
         with npz:
-            return {k: np.asarray(npz[k]) for k in npz.files}
+            arrays = {k: np.asarray(npz[k]) for k in npz.files}
     except errors as exc:
         raise ModelFileError(npz_read_problem(path, exc, what)) from exc
+    _check_magnitudes(path, arrays)
+    return arrays
+
+
+MAX_MODEL_VALUE = 1e6
+"""Largest magnitude a model file's number may have (its angles, metres, seconds and rates
+are far smaller; larger finite values are corruption and overflow the synthesis)."""
+
+
+def _check_magnitudes(path: str, arrays: dict[str, NDArray[Any]]) -> None:
+    """Refuse a finite float beyond :data:`MAX_MODEL_VALUE`, naming the field and index."""
+    for key, arr in arrays.items():
+        if arr.dtype.kind != "f" or not arr.size:
+            continue
+        with np.errstate(invalid="ignore"):
+            bad = np.isfinite(arr) & (np.abs(arr) > MAX_MODEL_VALUE)
+        if bad.any():
+            index = tuple(int(i) for i in np.argwhere(bad)[0])
+            where = f"[{', '.join(map(str, index))}]" if index else ""
+            raise ModelFileError(f"{path}: field {key}{where} is {float(arr[index]):g}, beyond "
+                                 f"+-{MAX_MODEL_VALUE:g}; a model's angles, lengths, times and "
+                                 "rates are far smaller (a corrupt file?)")
 
 
 @contextmanager
