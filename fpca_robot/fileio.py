@@ -10,6 +10,7 @@ import re
 import shutil
 import stat
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -18,10 +19,10 @@ import numpy as np
 
 from fpca_robot.errors import FpcaRobotError, OutputError
 
-__all__ = ["MAX_ARRAY_BYTES", "atomic_path", "atomic_write", "check_destination",
-           "check_npz_sizes", "clear_protected_inputs", "json_ready", "npz_read_problem",
-           "protect_inputs",
-           "remove_stale_parts", "save_npz_atomic", "umask", "write_error"]
+__all__ = ["MAX_ARRAY_BYTES", "STALE_UNKNOWN_S", "atomic_path", "atomic_write",
+           "check_destination", "check_npz_sizes", "clear_protected_inputs", "json_ready",
+           "npz_read_problem", "protect_inputs", "remove_stale_parts", "save_npz_atomic",
+           "umask", "write_error"]
 
 
 def umask() -> int:
@@ -51,7 +52,7 @@ def write_error(path: str | os.PathLike[str], exc: BaseException) -> OutputError
 
 def _pid_alive(pid: int) -> bool:
     """Whether process ``pid`` may still run (``True`` when it cannot be told)."""
-    if os.name != "posix" or pid <= 0:
+    if os.name != "posix" or not 0 < pid < 2**31:
         return True  # os.kill(pid, 0) would terminate the process on Windows
     try:
         os.kill(pid, 0)
@@ -62,12 +63,26 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+STALE_UNKNOWN_S = 24 * 3600.0
+"""Age [s] after which a temporary without a process ID in its name counts as stale."""
+
+
+def _untouched(entry: os.DirEntry[str]) -> bool:
+    """Whether ``entry`` was last modified more than :data:`STALE_UNKNOWN_S` ago."""
+    try:
+        return entry.stat(follow_symlinks=False).st_mtime < time.time() - STALE_UNKNOWN_S
+    except OSError:
+        return False
+
+
 def remove_stale_parts(target: str | os.PathLike[str], suffix: str = "") -> list[Path]:
     """Remove the temporaries of earlier writes to ``target`` whose process is dead.
 
     Temporaries are named ``.NAME.<pid>.XXXXXXXX.part<suffix>`` beside ``target``; one
     whose ``pid`` no longer runs is left over from a killed run (SIGKILL, a power cut).
-    Those of live processes are kept, and nothing else is touched.
+    Those of live processes are kept, and nothing else is touched. Temporaries of the
+    earlier naming without a process ID (``.NAME.XXXXXXXX.part<suffix>``) are removed once
+    untouched for :data:`STALE_UNKNOWN_S`.
 
     Args:
         target: the destination (a file, or a folder for :mod:`fpca_robot.fileset`).
@@ -78,8 +93,9 @@ def remove_stale_parts(target: str | os.PathLike[str], suffix: str = "") -> list
         The paths removed.
     """
     dest = Path(target)
-    pattern = re.compile(rf"\.{re.escape(dest.name)}\.(\d+)\.[A-Za-z0-9_]+\.part"
-                         rf"{re.escape(suffix)}")
+    name, end = re.escape(dest.name), re.escape(suffix)
+    pattern = re.compile(rf"\.{name}\.(\d+)\.[A-Za-z0-9_]+\.part{end}")
+    unowned = re.compile(rf"\.{name}\.[A-Za-z0-9_]{{8}}\.part{end}")
     removed: list[Path] = []
     try:
         entries = list(os.scandir(dest.parent))
@@ -87,7 +103,10 @@ def remove_stale_parts(target: str | os.PathLike[str], suffix: str = "") -> list
         return removed
     for entry in entries:
         match = pattern.fullmatch(entry.name)
-        if match is None or _pid_alive(int(match.group(1))):
+        if match is not None:
+            if _pid_alive(int(match.group(1))):
+                continue
+        elif unowned.fullmatch(entry.name) is None or not _untouched(entry):
             continue
         path = Path(entry.path)
         with contextlib.suppress(OSError):

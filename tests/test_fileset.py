@@ -6,6 +6,7 @@ import errno
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ import pytest
 
 from fpca_robot.cli import main
 from fpca_robot.errors import OutputError
-from fpca_robot.fileio import atomic_write, remove_stale_parts
+from fpca_robot.fileio import STALE_UNKNOWN_S, atomic_write, remove_stale_parts
 from fpca_robot.fileset import atomic_folder
 
 
@@ -147,14 +148,19 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None
     stale = tmp_path / f".video.mp4.{dead}.abc_1234.part.mp4"
     alive = tmp_path / f".video.mp4.{live}.xyz98765.part.mp4"
     other = tmp_path / f".other.mp4.{dead}.abc_1234.part.mp4"
-    old_style = tmp_path / ".video.mp4.q1w2e3r4.part.mp4"  # no PID: owner unknown, kept
-    for p in (stale, alive, other, old_style):
+    old_style = tmp_path / ".video.mp4.q1w2e3r4.part.mp4"  # no PID: kept while recent
+    abandoned = tmp_path / ".video.mp4.a1s2d3f4.part.mp4"  # no PID, untouched for a day
+    huge_pid = tmp_path / f".video.mp4.{2**40}.abc_1234.part.mp4"  # not a PID: kept
+    for p in (stale, alive, other, old_style, abandoned, huge_pid):
         p.write_bytes(b"\0" * 1000)
+    day_ago = time.time() - STALE_UNKNOWN_S - 60
+    os.utime(abandoned, (day_ago, day_ago))
     stale_dir = tmp_path / f".out.{dead}.k3j4h5g6.part"
     (stale_dir / "sub").mkdir(parents=True)
     with atomic_write(target) as fh:
         fh.write("ok")
     assert not stale.exists() and alive.exists() and other.exists() and old_style.exists()
+    assert not abandoned.exists() and huge_pid.exists()
     assert stale_dir.exists()  # another destination's
     with atomic_folder(tmp_path / "out") as files:
         files.path("a").write_text("a")
