@@ -51,8 +51,8 @@ def _full_disk_on_call(monkeypatch: pytest.MonkeyPatch, n: int) -> list[Path]:
 
 
 def _tree(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): p.read_text() if p.is_file() else "<dir>"
-            for p in sorted(root.rglob("*"))}
+    return {str(p.relative_to(root)): p.read_bytes().decode("latin-1") if p.is_file()
+            else "<dir>" for p in sorted(root.rglob("*"))}
 
 
 def test_cycles_on_a_full_disk_writes_no_file(walk: Path, tmp_path: Path,
@@ -166,3 +166,28 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None
         files.path("a").write_text("a")
     assert not stale_dir.exists()
     assert remove_stale_parts(target, ".mp4") == []
+
+
+def test_plot_figures_are_all_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import fpca_robot.model.plots as plots
+
+    model = Path(__file__).resolve().parent / "model" / "data" / "motion_model_v1.npz"
+    out = tmp_path / "figures"
+    assert main(["plot", str(model), "-o", str(out)]) == 0
+    before = _tree(tmp_path)
+    assert len(before) >= 3
+    real = plots._save
+    calls: list[Path] = []
+
+    def save(fig: Any, path: Any) -> Path:
+        calls.append(Path(path))
+        if len(calls) == 2:
+            Path(path).write_bytes(b"\x89PNG partial")
+            raise _enospc()
+        return real(fig, path)
+
+    monkeypatch.setattr(plots, "_save", save)
+    assert main(["plot", str(model), "-o", str(out)]) == 2
+    assert "No space left on device" in capsys.readouterr().err
+    assert len(calls) == 2 and _tree(tmp_path) == before
