@@ -4,7 +4,9 @@ Offsets and channel values of 1e308 once reached the kinematics (numpy overflow 
 "SVD did not converge", a root error of "nan cm/m"). The reader now bounds them
 (``MAX_OFFSET``, ``MAX_POSITION``, ``MAX_ROTATION_DEG``) and names the file, line, joint,
 field, value and bound. Values inside the bounds, however large, must still end in a
-result or one error line: no traceback, no numpy warning, no NaN in the output.
+result or one error line: no traceback, no numpy warning, no NaN in the output. Commands:
+skeleton, cycles, fit, retarget, root and synth --from/--to (batch reads clips the same
+way).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from fpca_robot.demo.family import generate_clip
 from fpca_robot.motion.bvh import MAX_POSITION, MAX_ROTATION_DEG, format_bvh
 from fpca_robot.motion.bvh_hierarchy import MAX_OFFSET
 
+MODEL = Path(__file__).resolve().parents[1] / "model" / "data" / "motion_model_v1.npz"
 CLIP = format_bvh(generate_clip("walk", seed=0, fps=30.0, n_cycles=2)).splitlines()
 MOTION = CLIP.index("MOTION")
 
@@ -71,6 +74,8 @@ def _commands(clip: Path, out: Path) -> dict[str, list[str]]:
         "fit": ["fit", str(clip), str(clip), "-o", str(out / "model.npz")],
         "retarget": ["retarget", str(clip), "--robot", "op3", "-o", str(out / "t.npz")],
         "root": ["root", str(clip)],
+        "synth": ["synth", str(MODEL), "--from", str(clip), "--to", str(clip), "-o",
+                  str(out / "s.bvh")],
     }
 
 
