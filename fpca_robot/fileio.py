@@ -6,8 +6,11 @@ import contextlib
 import errno
 import math
 import os
+import re
+import shutil
 import stat
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -16,12 +19,13 @@ import numpy as np
 
 from fpca_robot.errors import FpcaRobotError, OutputError
 
-__all__ = ["MAX_ARRAY_BYTES", "atomic_path", "atomic_write", "check_destination",
-           "check_npz_sizes", "clear_protected_inputs", "json_ready", "protect_inputs",
-           "save_npz_atomic"]
+__all__ = ["MAX_ARRAY_BYTES", "STALE_UNKNOWN_S", "atomic_path", "atomic_write",
+           "check_destination", "check_npz_sizes", "clear_protected_inputs", "json_ready",
+           "npz_read_problem", "protect_inputs", "remove_stale_parts", "save_npz_atomic",
+           "umask", "write_error"]
 
 
-def _umask() -> int:
+def umask() -> int:
     """The process's file-creation mask (read without changing it)."""
     mask = os.umask(0)
     os.umask(mask)
@@ -31,6 +35,87 @@ def _umask() -> int:
 _PROTECTED: set[tuple[int, int]] = set()  # (device, inode) of this run's input files
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT,
                  errno.EFBIG, errno.EISDIR, errno.ENOTDIR}
+
+
+def write_error(path: str | os.PathLike[str], exc: BaseException) -> OutputError | None:
+    """The one-line error for a write to ``path`` that the file system refused.
+
+    Returns:
+        An :class:`OutputError` naming ``path`` for a read-only or full file system, a
+        missing permission and the like; ``None`` for any other exception.
+    """
+    if isinstance(exc, OSError) and not isinstance(exc, FpcaRobotError) and \
+            exc.errno in _WRITE_ERRNOS:
+        return OutputError(f"{path}: cannot write: {exc.strerror or exc}")
+    return None
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` may still run (``True`` when it cannot be told)."""
+    if os.name != "posix" or not 0 < pid < 2**31:
+        return True  # os.kill(pid, 0) would terminate the process on Windows
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True  # another user's process
+    return True
+
+
+STALE_UNKNOWN_S = 24 * 3600.0
+"""Age [s] after which a temporary without a process ID in its name counts as stale."""
+
+
+def _untouched(entry: os.DirEntry[str]) -> bool:
+    """Whether ``entry`` was last modified more than :data:`STALE_UNKNOWN_S` ago."""
+    try:
+        return entry.stat(follow_symlinks=False).st_mtime < time.time() - STALE_UNKNOWN_S
+    except OSError:
+        return False
+
+
+def remove_stale_parts(target: str | os.PathLike[str], suffix: str = "") -> list[Path]:
+    """Remove the temporaries of earlier writes to ``target`` whose process is dead.
+
+    Temporaries are named ``.NAME.<pid>.XXXXXXXX.part<suffix>`` beside ``target``; one
+    whose ``pid`` no longer runs is left over from a killed run (SIGKILL, a power cut).
+    Those of live processes are kept, and nothing else is touched. Temporaries of the
+    earlier naming without a process ID (``.NAME.XXXXXXXX.part<suffix>``) are removed once
+    untouched for :data:`STALE_UNKNOWN_S`.
+
+    Args:
+        target: the destination (a file, or a folder for :mod:`fpca_robot.fileset`).
+        suffix: the temporaries' ending after ``.part`` (the target's own suffix for
+            files written by :func:`atomic_path`).
+
+    Returns:
+        The paths removed.
+    """
+    dest = Path(target)
+    name, end = re.escape(dest.name), re.escape(suffix)
+    pattern = re.compile(rf"\.{name}\.(\d+)\.[A-Za-z0-9_]+\.part{end}")
+    unowned = re.compile(rf"\.{name}\.[A-Za-z0-9_]{{8}}\.part{end}")
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(dest.parent))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is not None:
+            if _pid_alive(int(match.group(1))):
+                continue
+        elif unowned.fullmatch(entry.name) is None or not _untouched(entry):
+            continue
+        path = Path(entry.path)
+        with contextlib.suppress(OSError):
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+            removed.append(path)
+    return removed
 
 
 def protect_inputs(paths: Iterable[str | os.PathLike[str]]) -> None:
@@ -92,7 +177,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     On any exception the temporary file is removed and ``path`` is left as it was. The
     parent folder is created if needed. An existing file keeps its mode and (where the
-    process may set it) its owner; a symlink's target is replaced, not the link.
+    process may set it) its owner; a symlink's target is replaced, not the link. The
+    temporary name holds this process's ID, and the temporaries of the same destination
+    left by dead processes are removed first (:func:`remove_stale_parts`).
 
     Raises:
         OutputError: see :func:`check_destination`; or the file system refuses the write
@@ -105,7 +192,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         before = None
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.",
+        remove_stale_parts(target, target.suffix)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.",
                                         suffix=".part" + target.suffix, dir=target.parent)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
@@ -114,7 +202,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     try:
         yield tmp
         if before is None:
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it private; use the usual mode
+            os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes it private; use the usual mode
         else:
             os.chmod(tmp, stat.S_IMODE(before.st_mode))
             with contextlib.suppress(PermissionError):
@@ -123,9 +211,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        if isinstance(exc, OSError) and not isinstance(exc, FpcaRobotError) and \
-                exc.errno in _WRITE_ERRNOS:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        error = write_error(path, exc)
+        if error is not None:
+            raise error from None
         raise
 
 
@@ -176,6 +264,38 @@ def check_npz_sizes(path: str | os.PathLike[str], max_bytes: int = MAX_ARRAY_BYT
             if size > max_bytes:
                 raise ValueError(f"array {name!r} declares shape {tuple(shape)} of {dtype} "
                                  f"({size} bytes), more than the {max_bytes} allowed")
+
+
+def npz_read_problem(path: str | os.PathLike[str], exc: BaseException, what: str) -> str:
+    """Why ``np.load(path, allow_pickle=False)`` (or reading a member) failed, in words.
+
+    numpy takes any file that is neither a zip archive nor a ``.npy`` array for a pickle,
+    and refuses object arrays: those are told apart from plain corruption.
+
+    Args:
+        path: the file.
+        exc: what numpy (or zipfile, zlib) raised.
+        what: the kind of file expected (``"trajectory"``, ``"model"``).
+
+    Returns:
+        The message, starting with ``path``.
+    """
+    text = str(exc)
+    if "pickle" in text.lower():
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(2)
+        except OSError:
+            head = b""
+        if "Object arrays" in text:
+            return (f"{path}: an array in it holds pickled Python objects, which are not "
+                    f"loaded for safety; a {what} file holds plain numbers and strings")
+        if head[:1] == b"\x80":
+            return (f"{path}: holds pickled Python objects, which are not loaded for "
+                    f"safety; expected a {what} .npz file")
+        return (f"{path}: not a {what} .npz file (neither a zip archive nor a .npy "
+                "array)")
+    return f"{path}: not a readable .npz {what} file (corrupt or truncated): {text}"
 
 
 def save_npz_atomic(path: str | os.PathLike[str], **arrays: Any) -> None:

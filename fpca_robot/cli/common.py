@@ -12,9 +12,14 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-__all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "expand_folders",
-           "float_in", "int_at_least", "parse_floats", "warnings_as_lines"]
+if TYPE_CHECKING:
+    from fpca_robot.robot.config import RobotConfig
+
+__all__ = ["BASIS_KINDS", "add_calibration_option", "baud_rate", "check_robot_model",
+           "exit_status", "expand_folders", "float_in", "int_at_least", "parse_floats",
+           "stop_error", "warnings_as_lines"]
 
 BASIS_KINDS = ("fourier", "bspline")
 """The basis choices of the fit commands (those of :class:`fpca_robot.fda.basis.Basis`, named
@@ -101,6 +106,22 @@ def warnings_as_lines(command: str) -> Iterator[None]:
                 print(f"fpca-robot {command}: warning: {w.message}", file=sys.stderr)
 
 
+def check_robot_model(robot: RobotConfig, command: str) -> None:
+    """Check a robot config against its MJCF where there is one, else say so in one line.
+
+    For the commands that drive the servos without simulating them (``play``,
+    ``mock-bus``, ``calibrate``); see :func:`fpca_robot.robot.scene.check_where_modelled`.
+
+    Raises:
+        sim.errors.ModelMismatchError: the config disagrees with its MJCF.
+    """
+    from fpca_robot.robot.scene import check_where_modelled
+
+    note = check_where_modelled(robot)
+    if note is not None:
+        print(f"fpca-robot {command}: note: {note}", file=sys.stderr)
+
+
 def baud_rate(text: str) -> int:
     """A baud rate argument [bit/s] (``2000000`` or ``2_000_000``)."""
     try:
@@ -145,7 +166,23 @@ def exit_status(stopped_reason: object) -> int:
     """The exit status of a stream that stopped for ``stopped_reason`` (a stop reason).
 
     0 when it ran its course (completed, its duration up, a ``stop`` command), 130 when a
-    signal stopped it, 2 after a fault (including a lost IMU).
+    signal stopped it, 2 after a fault (including a lost IMU and a servo's hardware error:
+    ``overheating``, ``overload``, ``input_voltage``, ``electrical_shock``,
+    ``motor_encoder``, ``hardware_error``).
     """
     reason = str(stopped_reason)
     return 0 if reason in _FINISHED else 130 if reason in _INTERRUPTED else 2
+
+
+def stop_error(stopped_reason: object, detail: str) -> str:
+    """The error line's text of a stream stopped by a fault (after ``error: ``).
+
+    A hardware error's detail names the servo, its joint and the fault itself (``stopped:
+    servo 13 (r_knee) overheating, 81 C > limit 80 C ...``); other faults name the reason
+    first (``stopped (tracking_error): ...``).
+    """
+    from hw.stream_types import StopReason
+
+    if StopReason(str(stopped_reason)).hardware:
+        return f"stopped: {detail}"
+    return f"stopped ({stopped_reason}): {detail}"

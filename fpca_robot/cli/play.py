@@ -20,8 +20,10 @@ import numpy as np
 from fpca_robot.cli.common import (
     add_calibration_option,
     baud_rate,
+    check_robot_model,
     exit_status,
     int_at_least,
+    stop_error,
     warnings_as_lines,
 )
 from fpca_robot.cli.mock_faults import add_fault_options
@@ -52,8 +54,8 @@ after a fault (hardware error, lost servo, tracking error) torque goes off. Exit
 fault injection on the emulator (--mock only):
   fpca-robot play hold.npz --robot op3 --mock --mock-stall 13 --mock-thermal-tau 0.5
     servo 13 is stalled where it stands; pressing toward its goals it heats until its
-    Overheating shutdown, and the stream stops (hardware_error, naming servo 13 and
-    "overheating") with torque off.
+    Overheating shutdown, and the stream stops with torque off (stopped_reason
+    overheating, stopped_servo 13, stopped_joint r_knee).
 """
 
 def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, np.ndarray]:
@@ -65,6 +67,7 @@ def _stream_inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, np.ndarray]
     traj = load_trajectory(args.trajectory)
     robot = load_robot(args.robot, require_mjcf=False, calibration=args.calibration,
                        beside=True)
+    check_robot_model(robot, "play")
     specs = {s.name: s for s in robot.servo_specs()}
     unknown = [n for n in traj.joint_names if n not in specs]
     if unknown:
@@ -181,7 +184,7 @@ def run_play(args: argparse.Namespace) -> int:
               f"{stats.final_torque}")
     code = exit_status(stats.stopped_reason)
     if code == 2:
-        print(f"fpca-robot play: error: stopped ({stats.stopped_reason}): {stats.stop_detail}",
+        print(f"fpca-robot play: error: {stop_error(stats.stopped_reason, stats.stop_detail)}",
               file=sys.stderr)
     elif code == 130:
         print(f"fpca-robot play: {stats.stopped_reason}; torque {stats.final_torque}",
