@@ -40,6 +40,16 @@ class ImuSample:
     rpy_rad: NDArray[np.float64]
     voltage_v: float
 
+    @property
+    def tilt_rad(self) -> float:
+        """Angle [rad] between the body's z axis and the vertical (from roll and pitch).
+
+        With ``R = Rz(yaw) Ry(pitch) Rx(roll)`` the body z axis's vertical component is
+        ``cos(pitch) cos(roll)``.
+        """
+        c = float(np.cos(self.rpy_rad[0]) * np.cos(self.rpy_rad[1]))
+        return float(np.arccos(min(1.0, max(-1.0, c))))
+
 
 class ImuReader:
     """Reads the IMU of the sub-controller at ``servo_id`` on ``bus``.

@@ -37,7 +37,9 @@ class StopReason(_Named):
     ``stop`` command of a live session), ``DURATION`` (a live session's time is up) and
     ``IMU_LOST`` (the stabilizer's IMU stopped answering: not a servo fault, the servos can
     hold the robot where it stands) are clean stops, after which the configured ``on_stop``
-    applies; after every other (a fault) torque goes off.
+    applies; after every other (a fault) torque goes off. ``FALLEN`` (the IMU's torso tilt
+    beyond :attr:`StreamConfig.max_tilt_deg`) switches torque off at once, without the
+    stop ramp: a robot on the floor should not fight it.
     """
 
     COMPLETED = "completed"
@@ -51,6 +53,7 @@ class StopReason(_Named):
     PORT_LOST = "port_lost"
     TRACKING_ERROR = "tracking_error"
     SAFETY = "safety"
+    FALLEN = "fallen"
 
     @property
     def clean(self) -> bool:
@@ -104,6 +107,9 @@ class StreamConfig:
         warn_every_s: least time between two warnings about late cycles [s].
         return_delay_us: Return Delay Time the servos are configured with [us], even,
             0-508 (factory 500; 0 for streaming).
+        max_tilt_deg: torso tilt from the vertical [deg], as the IMU reads it (when the
+            stream reads one), beyond which the robot has fallen: the stream stops
+            (``fallen``) and torque goes off at once; ``None``: no fall check.
     """
 
     rate_hz: float = 125.0
@@ -118,6 +124,7 @@ class StreamConfig:
     read_retries: int = 0
     warn_every_s: float = 5.0
     return_delay_us: int = 0
+    max_tilt_deg: float | None = None
 
     def __post_init__(self) -> None:
         checks = [
@@ -135,6 +142,9 @@ class StreamConfig:
             (self.max_tracking_error_rad > 0, "max_tracking_error_rad must be positive"),
             (0 <= self.return_delay_us <= 508 and self.return_delay_us % 2 == 0,
              f"return_delay_us {self.return_delay_us} must be even, in [0, 508] us"),
+            (self.max_tilt_deg is None or (math.isfinite(self.max_tilt_deg)
+                                           and 0.0 < self.max_tilt_deg <= 180.0),
+             f"max_tilt_deg {self.max_tilt_deg} must be in (0, 180] degrees"),
         ]
         for ok, message in checks:
             if not ok:
@@ -169,6 +179,7 @@ class StreamStats:
     final_torque: TorqueState | None = None
     imu_reads: int = 0
     imu_failures: int = 0
+    max_tilt_deg: float = 0.0
     starts: list[float] = field(default_factory=list, repr=False)
     bus_times: list[float] = field(default_factory=list, repr=False)
 

@@ -69,6 +69,9 @@ class Streamer:
             servos through the same safety guard (a closed-loop controller).
         imu_required: stop (``imu_lost``, then ``on_stop``) after ``max_read_failures``
             IMU reads in a row failed, instead of carrying on.
+
+    With an ``imu`` and ``config.max_tilt_deg`` set, a reading tilted beyond it stops the
+    stream as ``fallen`` and switches torque off at once (no stop ramp).
     """
 
     def __init__(self, bus: DynamixelBus, group: ServoGroup, *,
@@ -145,7 +148,7 @@ class Streamer:
         Returns:
             The statistics; ``stopped_reason`` is ``"completed"`` or what stopped the stream
             (``interrupted``, ``terminated``, ``hardware_error``, ``read_failures``,
-            ``tracking_error``, ``port_lost``, ``safety``).
+            ``tracking_error``, ``port_lost``, ``safety``, ``imu_lost``, ``fallen``).
 
         Raises:
             SafetyError / BusError: before torque is switched on (bad trajectory, servos
@@ -344,6 +347,13 @@ class Streamer:
             self.last_imu = self.imu.read()
             stats.imu_reads += 1
             self._imu_fresh, self._imu_misses = True, 0
+            tilt = math.degrees(self.last_imu.tilt_rad)
+            stats.max_tilt_deg = max(stats.max_tilt_deg, tilt)
+            limit = self.config.max_tilt_deg
+            if limit is not None and tilt > limit:
+                raise _StopError(StopReason.FALLEN, f"torso tilt {tilt:.1f} deg (IMU, ID "
+                                 f"{self.imu.servo_id}) exceeds the {limit:g} deg limit: the "
+                                 "robot has fallen; torque off")
         except BusTimeoutError as exc:
             stats.imu_failures += 1
             self._imu_fresh = False
@@ -373,6 +383,14 @@ class Streamer:
         bus, guard, cfg = self.bus, self.guard, self.config
         if stats.stopped_reason is StopReason.PORT_LOST:
             stats.final_torque = TorqueState.UNKNOWN_PORT_LOST
+            return
+        if stats.stopped_reason is StopReason.FALLEN:  # limp at once: no ramp, no fight
+            try:
+                bus.torque_off_broadcast()
+                stats.final_torque = TorqueState.OFF
+            except BusError as exc:
+                stats.stop_detail += f"; during the stop: {exc}"
+                stats.final_torque = TorqueState.UNKNOWN
             return
         # A completed trajectory ends on its last frame; anything else ramps down from the
         # goals' last velocity.

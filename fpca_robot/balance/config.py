@@ -79,6 +79,9 @@ class StabilizerGains:
         ankle_weight: share on the stance ankle.
         max_correction_rad: largest correction added to any joint [rad].
         control_hz: rate the controller runs at [1/s].
+        fall_tilt_deg: torso tilt from the vertical [deg] beyond which a stream that reads
+            the IMU over the bus (``play --stabilizer``, the servo twin) stops as
+            ``fallen`` and switches torque off (:attr:`hw.streamer.StreamConfig.max_tilt_deg`).
     """
 
     pitch_kp: float = 0.8
@@ -90,6 +93,7 @@ class StabilizerGains:
     ankle_weight: float = 0.5
     max_correction_rad: float = 0.35
     control_hz: float = 125.0
+    fall_tilt_deg: float = 45.0
 
 
 _INT_KEYS = {"com_iterations", "cycles"}
@@ -98,6 +102,7 @@ _NON_NEGATIVE = {"step_width_m", "settle_s", "min_double_support_s", "pitch_kp",
                  "roll_kp", "roll_kd", "hip_weight", "knee_weight", "ankle_weight", "lift_m",
                  "crouch_m", "zmp_margin_m"}
 _FRACTION = {"stride_scale", "max_reach"}
+_DEGREES = {"fall_tilt_deg"}
 
 
 def _parse(path: Path, name: str, table: object, cls: type[Any]) -> Any:
@@ -126,6 +131,8 @@ def _parse(path: Path, name: str, table: object, cls: type[Any]) -> Any:
         x = float(value)
         if key in _FRACTION and not 0.0 < x <= 1.0:
             raise ConfigError(f"{where}: {x} must be a fraction in (0, 1]")
+        if key in _DEGREES and not 0.0 < x <= 180.0:
+            raise ConfigError(f"{where}: {x} must be an angle in (0, 180] degrees")
         if key in _NON_NEGATIVE and x < 0.0:
             raise ConfigError(f"{where}: {x} must be >= 0")
         if key not in _NON_NEGATIVE and key not in _FRACTION and x <= 0.0:

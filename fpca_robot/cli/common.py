@@ -145,7 +145,7 @@ def exit_status(stopped_reason: object) -> int:
     """The exit status of a stream that stopped for ``stopped_reason`` (a stop reason).
 
     0 when it ran its course (completed, its duration up, a ``stop`` command), 130 when a
-    signal stopped it, 2 after a fault (including a lost IMU).
+    signal stopped it, 2 after a fault (a lost IMU and a fall, ``fallen``, included).
     """
     reason = str(stopped_reason)
     return 0 if reason in _FINISHED else 130 if reason in _INTERRUPTED else 2

@@ -40,14 +40,16 @@ examples:
 cycle and corrects the stance leg's goals (the robot config's [stabilizer] gains), each
 foot's load weight taken from the trajectory's planned support (the OP3 has no foot
 sensors); the corrected goals go through the same guard. After 5 failed IMU reads in a
-row the stream stops (imu_lost): it ramps to a hold and keeps torque on.
+row the stream stops (imu_lost): it ramps to a hold and keeps torque on. When the IMU's
+torso tilt passes the [stabilizer] table's fall_tilt_deg (45 on the OP3) the robot has
+fallen: the stream stops (fallen) and torque goes off at once, without the stop ramp.
 
 The robot starts with a minimum-jerk move from its present pose to the first frame, at
 half of each joint's speed limit; every goal is clamped to the joint limits and to the
 speed limit per cycle, and a final guard refuses anything else. Ctrl-C or SIGTERM ramps
 to a hold (--on-stop hold, the default) or switches torque off (--on-stop torque_off);
 after a fault (hardware error, lost servo, tracking error) torque goes off. Exit status:
-0 completed, 2 bad input or a fault (imu_lost included), 130 interrupted.
+0 completed, 2 bad input or a fault (imu_lost and fallen included), 130 interrupted.
 
 fault injection on the emulator (--mock only):
   fpca-robot play hold.npz --robot op3 --mock --mock-stall 13 --mock-thermal-tau 0.5
@@ -84,6 +86,13 @@ def _stabilizer(robot: Any, group: Any, traj: Any, where: str) -> Any:
 
     return BusStabilizer(robot, Stabilizer(robot, stabilizer_gains(robot)), group.names,
                          planned_support(robot, traj, where=where))
+
+
+def _fall_tilt_deg(robot: Any) -> float:
+    """The ``[stabilizer]`` table's tilt that stops a stream as fallen [deg]."""
+    from fpca_robot.balance import stabilizer_gains
+
+    return float(stabilizer_gains(robot).fall_tilt_deg)
 
 
 def _mock_port(robot: Any, baud: int, args: argparse.Namespace, imu: bool = False) -> Any:
@@ -139,7 +148,8 @@ def run_play(args: argparse.Namespace) -> int:
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
-                          return_delay_us=int(robot.bus.return_delay_us))
+                          return_delay_us=int(robot.bus.return_delay_us),
+                          max_tilt_deg=_fall_tilt_deg(robot) if args.stabilizer else None)
     if not args.mock and (args.stall or args.thermal_tau is not None):
         raise ConfigError("--mock-stall and --mock-thermal-tau need --mock")
     correct = _stabilizer(robot, group, traj, str(args.trajectory)) if args.stabilizer \

@@ -137,8 +137,11 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
     group = ServoGroup(specs[n] for n in robot.joint_names)
     q = traj.goals[:, group.index_of(traj.joint_names)]
     rate = float(robot.bus.rate_hz)
+    twin = _twin(robot, realtime, harness) if use_twin else None
+    stabilize = stabilize and twin is not None
     config = StreamConfig(rate_hz=rate, on_stop="hold",
-                          return_delay_us=int(robot.bus.return_delay_us))
+                          return_delay_us=int(robot.bus.return_delay_us),
+                          max_tilt_deg=_fall_tilt_deg(robot) if stabilize else None)
     span = float(traj.t[-1] - traj.t[0])
     cycles_total = int(math.ceil((span + 2.0) * rate))
 
@@ -147,8 +150,6 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         if hooks.stream_cycle is not None:
             hooks.stream_cycle(name, k)
 
-    twin = _twin(robot, realtime, harness) if use_twin else None
-    stabilize = stabilize and twin is not None
     extra = _stabilizer_parts(robot, group, traj, twin) if stabilize else None
     vbus = twin.bus if twin is not None else _plain_bus(robot, realtime)
     timing: dict[str, Any] = {} if realtime else {"clock": vbus.now, "sleep": vbus.advance}
@@ -187,6 +188,13 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         figures = walk_figures(twin, extra[1], traj)
         report["twin"].update(steps=figures["steps"], distance_m=figures["distance_m"])
     return report
+
+
+def _fall_tilt_deg(robot: Any) -> float:
+    """The ``[stabilizer]`` table's tilt that stops a stream as fallen [deg]."""
+    from fpca_robot.balance import stabilizer_gains
+
+    return float(stabilizer_gains(robot).fall_tilt_deg)
 
 
 def _stabilizer_parts(robot: Any, group: Any, traj: Any, twin: Any) -> tuple[Any, Any]:

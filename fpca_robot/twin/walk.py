@@ -157,7 +157,9 @@ def stream_walk(robot: RobotConfig, traj: Trajectory, *, stabilizer: bool = True
         robot: the robot config (servos, bus rate, ``[stabilizer]`` gains).
         traj: the walk; its servo goals (``q`` plus ``goal_offset``) are streamed.
         stabilizer: correct the goals with the stabilizer (needs ``imu``).
-        imu: put the sub-controller on the bus and read it each cycle.
+        imu: put the sub-controller on the bus and read it each cycle; a torso tilt
+            beyond the ``[stabilizer]`` table's ``fall_tilt_deg`` then stops the stream
+            as ``fallen`` (torque off), with or without the stabilizer.
         loops: times the trajectory is played.
         unplug_imu_at_s: take the sub-controller off the bus at this simulated time [s].
         push: a force on the torso.
@@ -204,7 +206,8 @@ def stream_walk(robot: RobotConfig, traj: Trajectory, *, stabilizer: bool = True
     goals = traj.goals[:, group.index_of(traj.joint_names)]
     rate = float(robot.bus.rate_hz)
     config = StreamConfig(rate_hz=rate, loops=loops, on_stop="hold",
-                          return_delay_us=int(robot.bus.return_delay_us))
+                          return_delay_us=int(robot.bus.return_delay_us),
+                          max_tilt_deg=stabilizer_gains(robot).fall_tilt_deg if imu else None)
     bus = DynamixelBus(EmulatedPortHandler(tw.bus, "twin"), baud=int(robot.bus.baudrate),
                        torque_off_on_close=True)
     corr = None
