@@ -4,7 +4,9 @@
 files (from ``fpca-robot retarget``, one gait cycle each for the Fourier basis).
 ``robot-synth`` synthesizes a robot trajectory from it; with ``--respect-limits`` the
 coefficients are the nearest ones whose motion stays inside the robot's position and
-velocity limits (:func:`~fpca_robot.model.limits_qp.respect_limits`).
+velocity limits (:func:`~fpca_robot.model.limits_qp.respect_limits`); with ``--balance``
+the synthesized walk is re-planned for balance
+(:func:`~fpca_robot.balance.robot_walk.balance_robot_walk`).
 
 The ``synth`` command reuses this module: :func:`add_robot_options` adds ``--robot``,
 ``--respect-limits``, ``--metric`` and ``--n-check`` to its parser, and when
@@ -47,6 +49,7 @@ examples:
   fpca-robot robot-synth walk_robot.npz --robot configs/op3.toml --coef=-0.3 \\
       --respect-limits --duration 1.6 --fps 100 --cycles 3 -o traj.npz --json
   fpca-robot synth walk_robot.npz --coef 0.1 --robot op3 --respect-limits -o traj.npz
+  fpca-robot robot-synth walk_robot.npz --coef 0.05 --balance --torque-scale -o walk.npz
 
 --coef: the first coefficients (the rest are 0; see 'robot-fit --json' for each one's
   standard deviation, 'stddevs'); without --coef or --clip the mean motion.
@@ -59,9 +62,22 @@ examples:
 --duration: seconds per cycle (default: the training clips' mean); velocities scale
   with 1 / duration, so a shorter cycle may be infeasible.
 
+--balance: re-plan the synthesized walk so the robot can walk it on its own feet, as
+  'retarget --balance' does: the root path from the robot's own foot contacts,
+  footsteps (stride scaled, the robot config's [balance] table), the centre of mass by
+  ZMP preview control, the pelvis crouched and the torso upright, the legs re-solved by
+  IK, the arms and head keeping the synthesized angles, at a pace inside the velocity
+  limits; --torque-scale (as for retarget) then re-plans at slower paces until the joint
+  torques fit (several plans: seconds to minutes). A periodic model's cycle is repeated
+  --cycles times (default: the [balance] table's cycles) between a still start and stop.
+  A model fitted on cycles that were balanced already has its stride scaled once more.
+
 JSON keys: model, robot, mode, alpha_requested, alpha, respect_limits, limits (the QP
 report: changed, distance, active, solve_time_s, ...), duration_s, cycles, frames, fps,
-within_limits, max_velocity_ratio, max_position_excess_rad, out_of_limit_samples, output.
+within_limits, max_velocity_ratio, max_position_excess_rad, out_of_limit_samples, output;
+with --balance also zmp_margin_mm, stride_scale, speed_m_per_s, balance (as 'retarget
+--balance'), time_scale, torque_time_scale, torque_scaling and synthesized {frames, fps,
+duration_s} (the walk before planning; the other keys describe the balanced output).
 """
 
 
@@ -158,7 +174,12 @@ def run_robot_synth(args: argparse.Namespace) -> int:
         alpha, qp = respect_limits(model, alpha, duration, lo, hi, vel, n_check=args.n_check,
                                    fps=args.fps, cycles=cycles, metric=args.metric)
         report["limits"] = qp.to_json()
-    traj = model.synthesize(alpha, duration=duration, fps=args.fps, cycles=cycles)
+    balance = bool(getattr(args, "balance", False))
+    if getattr(args, "torque_scale", False) and not balance:
+        raise SynthesisError("--torque-scale needs --balance (it re-plans the balanced walk "
+                             "at slower paces)")
+    traj = model.synthesize(alpha, duration=duration, fps=args.fps,
+                            cycles=1 if balance else cycles)
     report.update(alpha=[float(v) for v in alpha], duration_s=duration, cycles=cycles,
                   frames=traj.n_frames, fps=traj.fps)
     report.update(_output_check(traj.q, traj.fps, lo, hi, vel, model.joint_names))
@@ -166,6 +187,8 @@ def run_robot_synth(args: argparse.Namespace) -> int:
             robot.joint_names:  # write the columns in the robot's order
         order = [model.joint_names.index(n) for n in robot.joint_names]
         traj = Trajectory(traj.t, traj.q[:, order], robot.joint_names, traj.fps)
+    if balance:
+        traj = _balanced(args, model, robot, traj, report)
     save_trajectory(args.output, traj)
     report["output"] = str(args.output)
     if args.json:
@@ -174,14 +197,63 @@ def run_robot_synth(args: argparse.Namespace) -> int:
     changed = report.get("limits", {}).get("changed", False)
     how = (" (coefficients moved to respect the limits)" if changed else
            " (already inside the limits)" if args.respect_limits else "")
-    print(f"robot-synth ({mode}){how}: wrote {args.output}, {traj.n_frames} frames at "
-          f"{traj.fps:g} fps, {cycles} x {duration:.3f} s; max velocity ratio "
-          f"{report['max_velocity_ratio']:.2f}")
+    if balance:
+        bal = report["balance"]
+        print(f"robot-synth ({mode}){how}, balanced: wrote {args.output}, {traj.n_frames} "
+              f"frames at {traj.fps:g} fps ({traj.duration:.2f} s); {bal['footfalls']} "
+              f"steps, stride x{bal['stride_scale']:.2f}, {bal['speed_m_per_s']:.3f} m/s "
+              f"over {bal['planned_distance_m']:.2f} m, ZMP margin "
+              f"{bal['zmp_margin_mm']:.1f} mm; max velocity ratio "
+              f"{report['max_velocity_ratio']:.2f}")
+    else:
+        print(f"robot-synth ({mode}){how}: wrote {args.output}, {traj.n_frames} frames at "
+              f"{traj.fps:g} fps, {cycles} x {duration:.3f} s; max velocity ratio "
+              f"{report['max_velocity_ratio']:.2f}")
     if not report["within_limits"]:
         worst = ", ".join(f"{k} {v}" for k, v in report["out_of_limit_samples"].items())
         print(f"fpca-robot: warning: the trajectory leaves the limits of {robot.name} "
               f"(samples per joint: {worst}); use --respect-limits", file=sys.stderr)
     return 0
+
+
+def _balanced(args: argparse.Namespace, model: Any, robot: Any, traj: Any,
+              report: dict[str, Any]) -> Any:
+    """The synthesized walk re-planned for balance; the report gains the plan's figures.
+
+    A periodic model's one synthesized cycle is repeated ``--cycles`` times (default the
+    ``[balance]`` table's ``cycles``) between a still start and stop; with
+    ``--torque-scale`` the pace is slowed until the joint torques fit.
+    """
+    import dataclasses
+
+    from fpca_robot.balance import balance_config
+    from fpca_robot.balance.robot_walk import balance_robot_walk
+
+    if set(model.joint_names) != set(robot.joint_names):
+        from fpca_robot.errors import SynthesisError
+
+        raise SynthesisError(f"{args.model}: --balance needs a model of every joint of robot "
+                             f"{robot.name!r}; it has {list(model.joint_names)}")
+    cfg = balance_config(robot)
+    if args.cycles is not None:
+        cfg = dataclasses.replace(cfg, cycles=int(args.cycles))
+    result = balance_robot_walk(traj, robot, periodic=bool(model.periodic),
+                                torque_scale=bool(args.torque_scale),
+                                config=cfg, where=f"{args.model} ({report['mode']})")
+    out = result.trajectory
+    summary = result.summary()
+    report["synthesized"] = {"frames": traj.n_frames, "fps": traj.fps,
+                             "duration_s": traj.duration}
+    report.update(cycles=cfg.cycles if model.periodic else 1, frames=out.n_frames,
+                  fps=out.fps, duration_s=out.duration)
+    for key in ("zmp_margin_mm", "stride_scale", "speed_m_per_s", "balance",
+                "torque_time_scale", "torque_scaling", "time_scale"):
+        if key in summary:
+            report[key] = summary[key]
+    lo, hi = robot.position_limits()
+    report.update(_output_check(out.q, out.fps, lo, hi, robot.velocity_limits(),
+                                robot.joint_names))
+    return out
 
 
 def _traj_paths(items: list[str]) -> list[Path]:
@@ -280,9 +352,17 @@ def register(subparsers: Any) -> None:
                      help="seconds per cycle (default: the training mean)")
     syn.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
     syn.add_argument("--cycles", type=int, default=None, metavar="N",
-                     help="cycles to play (periodic models; default 1)")
+                     help="cycles to play (periodic models; default 1, with --balance "
+                     "the [balance] table's cycles)")
     syn.add_argument("-o", "--output", required=True, metavar="TRAJ.npz",
                      help="trajectory file to write")
     syn.add_argument("--json", action="store_true", help="print a JSON report")
     add_robot_options(syn)
+    syn.add_argument("--balance", action="store_true",
+                     help="re-plan the synthesized walk for balance, as 'retarget --balance' "
+                     "does (root from the foot contacts, footsteps, ZMP preview CoM, legs "
+                     "by IK)")
+    syn.add_argument("--torque-scale", action="store_true",
+                     help="with --balance: slow the plan's pace until the inverse-dynamics "
+                     "joint torques fit the torque limits")
     syn.set_defaults(func=run_robot_synth)

@@ -30,12 +30,20 @@ fastest):
 A human-motion model (from 'fit') is synthesized, retargeted (--method, --time-scale) and
 validated; a robot model (from 'robot-fit') is synthesized as a robot trajectory directly
 (--respect-limits: the nearest coefficients inside the position and velocity limits).
-Each motion is judged like 'fpca-robot validate' (--no-physics skips the playback).
+Each motion is judged like 'fpca-robot validate' (--no-physics skips the playback;
+--stabilizer plays it with the closed-loop stabilizer). --balance re-plans every point's
+walk so the robot can walk it, as 'retarget --balance' does (a robot model's synthesized
+joints as 'robot-synth --balance'; --torque-scale also slows the plan until the joint
+torques fit), and implies --stabilizer: one cycle
+of a periodic model, repeated --cycles times (default: the robot config's [balance]
+cycles) between a still start and stop; a point the planner refuses (a jog's flight
+phases) is an error point with its reason.
 
 examples:
   fpca-robot sweep model.npz --robot configs/op3.toml --grid 4x3 -o sweep/
   fpca-robot sweep model.npz --grid -2:2:5 --no-physics --jobs 2 -o sweep/ --json
   fpca-robot sweep robot_model.npz --grid 3x3 --respect-limits -o sweep_robot/
+  fpca-robot sweep walk_model.npz --grid 3x3 --balance --torque-scale -o sweep_balanced/
   fpca-robot sweep model.npz --grid 8x8 --scheduler tcp://scheduler-host:8786 -o sweep/
 
 Points run in a process pool of --jobs workers by default; --dask runs them on a local
@@ -46,12 +54,14 @@ depend on where the points ran.
 output (in -o DIR, written only when every point is done):
   sweep.csv   one row per point: point, sd_i, alpha_i[, alpha_used_i], frames,
               duration_s, time_scale, limited_samples, each check's value and
-              <check>_pass, n_hard_failed, passed, fell_at_s, error
+              <check>_pass, n_hard_failed, passed, fell_at_s, error (and with
+              --balance zmp_margin_mm, stride_scale, speed_m_per_s)
   sweep.json  model, kind, robot, grid {spec, axes_sd, shape}, stddevs, options,
               checks [{name, threshold, unit, hard, op}], points [{point, sd, alpha,
               alpha_used, passed, hard_failures, warnings, checks {name: {value,
               passed}}, frames, duration_s, time_scale, limited_samples, fell_at_s,
-              error}], summary {n_points, n_passed, passed_per_check}, wall_time_s, jobs
+              error, zmp_margin_mm, stride_scale, speed_m_per_s (null without
+              --balance)}], summary {n_points, n_passed, passed_per_check}, wall_time_s, jobs
   sweep.png   the coefficient plane (clips, points coloured by failed hard checks,
               letters of the failed checks) and the check-by-point matrix
 
@@ -60,6 +70,8 @@ ran (whatever the points' verdicts), 2 on bad input, 130 when interrupted.
 """
 
 OUTPUTS = ("sweep.csv", "sweep.json", "sweep.png")
+BALANCE_KEYS = ("zmp_margin_mm", "stride_scale", "speed_m_per_s")
+"""A balanced point's plan figures (as 'retarget --balance' reports them)."""
 
 
 def _num(value: float | None) -> str:
@@ -81,7 +93,8 @@ def sweep_table(result: Any) -> tuple[list[str], list[list[str]]]:
                  else [])
               + ["frames", "duration_s", "time_scale", "limited_samples"]
               + [h for n in names for h in (n, f"{n}_pass")]
-              + ["n_hard_failed", "passed", "fell_at_s", "error"])
+              + ["n_hard_failed", "passed", "fell_at_s", "error"]
+              + (list(BALANCE_KEYS) if result.options.balance else []))
     rows = []
     for p in result.points:
         by_name = {c["name"]: c for c in p.checks}
@@ -93,6 +106,8 @@ def sweep_table(result: Any) -> tuple[list[str], list[list[str]]]:
             c = by_name.get(n)
             row += ["", ""] if c is None else [_num(c["value"]), str(bool(c["passed"]))]
         row += [str(len(p.hard_failures)), str(p.passed), _num(p.fell_at_s), p.error or ""]
+        if result.options.balance:
+            row += [_num(getattr(p, k)) for k in BALANCE_KEYS]
         rows.append(row)
     return header, rows
 
@@ -109,7 +124,8 @@ def sweep_json(result: Any, model_path: str) -> dict[str, Any]:
                           for c in p.checks},
                "frames": p.frames, "duration_s": p.duration_s, "time_scale": p.time_scale,
                "limited_samples": p.limited_samples, "fell_at_s": p.fell_at_s,
-               "error": p.error} for p in result.points]
+               "error": p.error, **{k: getattr(p, k) for k in BALANCE_KEYS}}
+              for p in result.points]
     per_check = {n: sum(1 for p in result.points for c in p.checks
                         if c["name"] == n and c["passed"]) for n in names}
     return json_ready({
@@ -152,6 +168,11 @@ def _summary(result: Any, out_dir: Path) -> str:
               if c["name"] == meta["name"] and c["passed"]]
         kind = "hard" if meta["hard"] else "soft"
         lines.append(f"  {meta['name']:<22}{kind}  passes at {len(ok):>3}/{n}")
+    if result.options.balance:
+        bal = [p for p in result.points if p.speed_m_per_s is not None]
+        speeds = ", ".join(f"{p.speed_m_per_s:.3f}" for p in bal)
+        lines.append(f"  balanced at {len(bal)}/{n} points (stabilizer on); planned m/s: "
+                     f"{speeds or '-'}")
     errors = [p.index for p in result.points if p.error is not None]
     if errors:
         lines.append(f"  could not synthesize at points {errors}")
@@ -168,10 +189,20 @@ def run(args: argparse.Namespace) -> int:
     from fpca_robot.sweep.run import SweepOptions, parse_grid, run_sweep
 
     grid = parse_grid(args.grid, n_axes=args.axes, extent=args.extent)
+    cycles = args.cycles
+    if cycles is None:
+        cycles = 2
+        if args.balance:
+            from fpca_robot.balance import balance_config
+            from fpca_robot.robot import load_robot
+
+            cycles = balance_config(load_robot(args.robot)).cycles
     options = SweepOptions(method=args.method, solver=args.solver, time_scale=args.time_scale,
                            respect_limits=args.respect_limits, metric=args.metric,
-                           physics=not args.no_physics, cycles=args.cycles, fps=args.fps,
-                           duration=args.duration)
+                           physics=not args.no_physics, cycles=cycles, fps=args.fps,
+                           duration=args.duration, balance=args.balance,
+                           torque_scale=args.torque_scale,
+                           stabilizer=args.stabilizer or args.balance)
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
         from fpca_robot.sweep.run import SweepError
@@ -232,8 +263,17 @@ def register(subparsers: Any) -> None:
                    help="robot models: nearest coefficients inside the limits (a QP)")
     p.add_argument("--metric", choices=METRICS, default="l2",
                    help="distance of --respect-limits (default l2)")
-    p.add_argument("--cycles", type=int, default=2, metavar="N",
-                   help="cycles synthesized per point (periodic models; default 2)")
+    p.add_argument("--cycles", type=int, default=None, metavar="N",
+                   help="cycles synthesized per point (periodic models; default 2, with "
+                   "--balance the [balance] table's cycles)")
+    p.add_argument("--balance", action="store_true",
+                   help="re-plan every point's walk for balance (as 'retarget --balance'); "
+                   "implies --stabilizer")
+    p.add_argument("--torque-scale", action="store_true",
+                   help="slow the retargeted (human models) or balanced motion until the "
+                   "joint torques fit the torque limits")
+    p.add_argument("--stabilizer", action="store_true",
+                   help="physics playback with the closed-loop stabilizer")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="seconds per cycle (default: the model's for the coefficients)")

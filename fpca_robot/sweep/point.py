@@ -5,6 +5,13 @@ A human-motion model is synthesized as a :class:`~fpca_robot.motion.motion.Motio
 optionally at the nearest coefficients inside the limits
 (:func:`fpca_robot.model.limits_qp.respect_limits`). Either way the trajectory is judged by
 :func:`fpca_robot.validation.validate.validate_trajectory`.
+
+With ``balance`` every point's walk is re-planned so the robot can walk it
+(``retarget --balance``; a robot model's trajectory through
+:func:`fpca_robot.balance.robot_walk.balance_robot_walk`), with torque scaling when asked:
+a periodic model synthesizes one cycle, which the plan repeats ``cycles`` times between a
+still start and stop. A point the planner refuses (a jog's flight phases) is an error
+point with the planner's message.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fpca_robot.errors import InfeasibleMotionError
+from fpca_robot.errors import InfeasibleMotionError, RetargetError
 from fpca_robot.sweep.grid import SweepError
 
 __all__ = ["PointResult", "SweepOptions", "SweepSetup", "evaluate_point", "load_setup"]
@@ -38,6 +45,11 @@ class SweepOptions:
         cycles: cycles synthesized (periodic models; else 1).
         fps: frame rate [1/s].
         duration: seconds per cycle, or ``None`` for the model's default.
+        balance: re-plan each point's walk for balance; the plan repeats a periodic
+            model's cycle ``cycles`` times.
+        torque_scale: slow the motion until the joint torques fit (human models, or
+            the balance plan of either kind).
+        stabilizer: physics playback with the closed-loop stabilizer.
     """
 
     method: str = "ik"
@@ -49,6 +61,9 @@ class SweepOptions:
     cycles: int = 2
     fps: float = 30.0
     duration: float | None = None
+    balance: bool = False
+    torque_scale: bool = False
+    stabilizer: bool = False
 
 
 @dataclass(frozen=True)
@@ -91,7 +106,11 @@ class PointResult:
         time_scale: retarget slow-down factor (1.0 = not slowed).
         limited_samples: samples the retarget limits changed (all joints).
         fell_at_s: time of a fall in physics playback [s], or ``None``.
-        error: why the point could not be synthesized (infeasible limits), or ``None``.
+        error: why the point could not be synthesized (infeasible limits) or balanced,
+            or ``None``.
+        zmp_margin_mm: with ``balance``, the plan's least ZMP margin inside the support
+            polygon [mm]; stride_scale: its stride factor; speed_m_per_s: its planned
+            speed [m/s] (``None`` without balance).
     """
 
     index: int
@@ -108,6 +127,9 @@ class PointResult:
     limited_samples: int = 0
     fell_at_s: float | None = None
     error: str | None = None
+    zmp_margin_mm: float | None = None
+    stride_scale: float | None = None
+    speed_m_per_s: float | None = None
 
 
 def _model_format(path: str) -> str | None:
@@ -149,6 +171,9 @@ def load_setup(model_path: str, robot: Any, options: SweepOptions) -> SweepSetup
         from fpca_robot.model.robot_file import load_robot_model
 
         rmodel = load_robot_model(model_path)
+        if options.torque_scale and not options.balance:
+            raise SweepError(f"{model_path}: --torque-scale of a robot model needs --balance "
+                             "(it re-plans the balanced walk at slower paces)")
         if set(rmodel.joint_names) != set(config.joint_names):
             raise SweepError(f"{model_path}: the model's joints {list(rmodel.joint_names)} "
                              f"are not the joints of robot {config.name!r} "
@@ -169,7 +194,38 @@ def load_setup(model_path: str, robot: Any, options: SweepOptions) -> SweepSetup
 
 
 def _cycles(setup: SweepSetup, options: SweepOptions) -> int:
-    return options.cycles if setup.model.periodic else 1
+    return options.cycles if setup.model.periodic and not options.balance else 1
+
+
+def _balanced(setup: SweepSetup, options: SweepOptions, name: str, traj: Any = None,
+              motion: Any = None) -> Any:
+    """The point's walk (a robot ``traj`` or a human ``motion``) re-planned for balance.
+
+    Returns:
+        The :class:`~fpca_robot.retarget.result.RetargetResult` of the balanced walk.
+
+    Raises:
+        RetargetError: the planner refuses the walk.
+    """
+    import dataclasses
+
+    from fpca_robot.balance import balance_config
+    from fpca_robot.balance.retarget import balanced_retarget
+    from fpca_robot.balance.robot_walk import balance_robot_walk
+    from fpca_robot.retarget import retarget
+    from fpca_robot.robot.trajectory import Trajectory
+
+    robot, periodic = setup.robot, bool(setup.model.periodic)
+    cfg = dataclasses.replace(balance_config(robot), cycles=options.cycles)
+    if motion is None:
+        order = [traj.joint_names.index(n) for n in robot.joint_names]
+        traj = Trajectory(traj.t, traj.q[:, order], robot.joint_names, traj.fps)
+        return balance_robot_walk(traj, robot, periodic=periodic,
+                                  torque_scale=options.torque_scale,
+                                  config=cfg, where=name)
+    source = retarget(motion, robot, "ik", solver=options.solver, periodic=periodic)
+    return balanced_retarget(motion, robot, source, solver=options.solver, periodic=periodic,
+                             torque_scale=options.torque_scale, config=cfg)
 
 
 def evaluate_point(setup: SweepSetup, options: SweepOptions, index: int,
@@ -200,16 +256,34 @@ def evaluate_point(setup: SweepSetup, options: SweepOptions, index: int,
                 return PointResult(index, sd_t, alpha_t, alpha_t, passed=False, checks=(),
                                    hard_failures=(), warnings=(), error=str(exc))
         traj = model.synthesize(used, duration=duration, fps=options.fps, cycles=cycles)
+        motion = None
     else:
         from fpca_robot.retarget import retarget
 
         motion = setup.synthesizer.motion(alpha, duration=options.duration, fps=options.fps,
                                           cycles=cycles, name=name)
-        result = retarget(motion, setup.robot, options.method, time_scale=options.time_scale,
-                          solver=options.solver)
+        if not options.balance:
+            result = retarget(motion, setup.robot, options.method,
+                              time_scale=options.time_scale, solver=options.solver,
+                              torque_scale=options.torque_scale)
+            traj = result.trajectory
+            time_scale, limited = float(result.report.time_scale), result.report.total_limited
+    balance: dict[str, Any] = {}
+    if options.balance:
+        try:
+            result = _balanced(setup, options, name, traj=traj if motion is None else None,
+                               motion=motion)
+        except RetargetError as exc:
+            return PointResult(index, sd_t, alpha_t, tuple(float(v) for v in used),
+                               passed=False, checks=(), hard_failures=(), warnings=(),
+                               error=f"not balanced: {exc}")
         traj = result.trajectory
-        time_scale, limited = float(result.report.time_scale), result.report.total_limited
-    report = validate_trajectory(setup.robot, traj, physics=options.physics, where=name)
+        time_scale = float(result.report.time_scale)  # the plan's pace, torques included
+        limited = result.report.total_limited
+        balance = {k: float(result.corrections[k])
+                   for k in ("zmp_margin_mm", "stride_scale", "speed_m_per_s")}
+    report = validate_trajectory(setup.robot, traj, physics=options.physics, where=name,
+                                 stabilizer=options.stabilizer and options.physics)
     keys = ("name", "value", "threshold", "unit", "passed", "hard", "op")
     checks = tuple({k: c.as_dict()[k] for k in keys} for c in report.checks)
     return PointResult(index, sd_t, alpha_t, tuple(float(v) for v in used),
@@ -217,7 +291,8 @@ def evaluate_point(setup: SweepSetup, options: SweepOptions, index: int,
                        hard_failures=tuple(report.hard_failures),
                        warnings=tuple(report.warnings), frames=report.frames,
                        duration_s=report.duration_s, time_scale=time_scale,
-                       limited_samples=int(limited), fell_at_s=report.fell_at_s)
+                       limited_samples=int(limited), fell_at_s=report.fell_at_s,
+                       **balance)
 
 
 # -- worker processes ------------------------------------------------------------------

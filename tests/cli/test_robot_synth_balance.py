@@ -1,0 +1,102 @@
+"""``robot-synth --balance``: a robot model's synthesized walk re-planned for balance."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fpca_robot.cli import main
+from fpca_robot.robot import load_robot
+from fpca_robot.robot.config import RobotConfig
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotConfig:
+    return load_robot("op3")
+
+
+@pytest.fixture(scope="module")
+def walk_model(tmp_path_factory: pytest.TempPathFactory, robot: RobotConfig) -> Path:
+    """A robot model of four built-in walk cycles retargeted by foot IK (not balanced)."""
+    from fpca_robot.demo.family import generate_clip
+    from fpca_robot.model.robot_file import save_robot_model
+    from fpca_robot.model.robot_model import RobotMotionModel
+    from fpca_robot.retarget import retarget
+
+    trajs = [retarget(generate_clip("walk", seed=0, clip_index=i, n_cycles=1, fps=30.0),
+                      robot, "ik", periodic=True).trajectory for i in range(4)]
+    path = tmp_path_factory.mktemp("robot_walk_model") / "walk_robot.npz"
+    save_robot_model(RobotMotionModel.fit_trajectories(
+        trajs, names=[f"walk_{i:03d}" for i in range(4)], n_components=2), path)
+    return path
+
+
+def test_robot_synth_balance_writes_a_walk_the_robot_walks(
+        walk_model: Path, robot: RobotConfig, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from fpca_robot.robot.trajectory import load_trajectory
+    from fpca_robot.validation.validate import validate_trajectory
+
+    out = tmp_path / "balanced.npz"
+    code = main(["robot-synth", str(walk_model), "--balance", "--cycles", "3", "-o", str(out),
+                 "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    rep = json.loads(captured.out)
+    assert rep["mode"] == "mean" and rep["cycles"] == 3
+    assert 10.0 <= rep["zmp_margin_mm"] <= 13.0  # the [balance] table's 12 mm margin
+    assert 0.1 < rep["stride_scale"] <= 0.5
+    assert rep["speed_m_per_s"] > 0.01
+    bal = rep["balance"]
+    assert bal["footfalls"] >= 4 and bal["planned_distance_m"] > 0.12
+    assert rep["torque_time_scale"] == 1.0 and "torque_scaling" not in rep  # not asked
+    assert rep["within_limits"] and rep["max_velocity_ratio"] <= 1.0
+    assert rep["synthesized"]["fps"] == 30.0 and rep["fps"] == 50.0
+    traj = load_trajectory(out)
+    assert traj.joint_names == robot.joint_names and traj.fps == 50.0
+    assert traj.root_pos is not None and traj.goal_offset is not None
+    assert rep["frames"] == traj.n_frames and rep["duration_s"] == pytest.approx(traj.duration)
+    # it walks in physics, closed loop, the whole way along its plan (without
+    # --torque-scale a knee may ask more than the servos' torque: the one check let off)
+    report = validate_trajectory(robot, traj, stabilizer=True).to_json()
+    assert set(report["hard_failures"]) <= {"joint_torque"}, report["hard_failures"]
+    phys = report["physics"]
+    assert phys["upright_s"] >= phys["duration_s"] - 1e-6 and phys["stabilizer"]
+    assert phys["steps"] >= 3
+    assert phys["distance_m"] >= 0.8 * phys["planned_distance_m"]
+
+
+def test_robot_synth_balance_text_summary_and_refusals(
+        walk_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from fpca_robot.balance.robot_walk import robot_source
+    from fpca_robot.errors import RetargetError
+    from fpca_robot.robot.trajectory import Trajectory
+
+    robot = load_robot("op3")
+    q = np.tile(robot.standing_q(), (10, 1))
+    shuffled = tuple(reversed(robot.joint_names))
+    with pytest.raises(RetargetError, match="in its order"):
+        robot_source(Trajectory.from_samples(q, shuffled, 30.0), robot)
+    with pytest.raises(RetargetError, match="3 frame"):
+        robot_source(Trajectory.from_samples(q[:3], robot.joint_names, 30.0), robot)
+    # a model of two joints cannot be balanced: one line, exit 2, nothing written
+    from fpca_robot.model.robot_file import save_robot_model
+    from fpca_robot.model.robot_model import RobotMotionModel
+
+    tau = np.arange(20) / 20
+    clips = [np.stack([a * np.sin(2 * np.pi * tau), a * np.cos(2 * np.pi * tau)], axis=1)
+             for a in (0.1, 0.2, 0.3)]
+    small = tmp_path / "two_joints.npz"
+    save_robot_model(RobotMotionModel.fit(clips, ["l_knee", "r_knee"], [1.0] * 3, n_basis=5,
+                                          n_components=1), small)
+    out = tmp_path / "no.npz"
+    assert main(["robot-synth", str(small), "--balance", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--balance needs a model of every joint" in err[0], err
+    assert main(["robot-synth", str(walk_model), "--torque-scale", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--torque-scale needs --balance" in err[0], err
+    assert not out.exists()
