@@ -100,3 +100,28 @@ def test_robot_synth_balance_text_summary_and_refusals(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--torque-scale needs --balance" in err[0], err
     assert not out.exists()
+
+
+def test_a_model_of_balanced_cycles_is_balanced_again_with_its_stride_scaled_again(
+        robot: RobotConfig, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The demo's live model (closed cycles of balanced walks, servo goals) synthesizes a walk
+    that is already quasi-static; --balance re-plans it from its own contacts, the stride
+    scaled by the [balance] table's factor once more, and it still walks."""
+    from fpca_robot.demo.robot_model import fit_live_model
+    from fpca_robot.model.robot_file import save_robot_model
+    from fpca_robot.robot.trajectory import load_trajectory
+    from fpca_robot.validation.validate import validate_trajectory
+
+    model, _ = fit_live_model(robot)
+    path, out = tmp_path / "live.npz", tmp_path / "again.npz"
+    save_robot_model(model, path)
+    code = main(["robot-synth", str(path), "--balance", "--cycles", "3", "-o", str(out),
+                 "--json"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    rep = json.loads(captured.out)
+    assert rep["stride_scale"] == pytest.approx(0.5)  # the configured factor, applied again
+    assert rep["balance"]["footfalls"] >= 4
+    phys = validate_trajectory(robot, load_trajectory(out), stabilizer=True).to_json()["physics"]
+    assert phys["upright_s"] >= phys["duration_s"] - 1e-6
+    assert phys["distance_m"] >= 0.8 * phys["planned_distance_m"]
