@@ -42,6 +42,8 @@ class StopReason(_Named):
     with the kind its Hardware Error Status names (``OVERHEATING``, ``ELECTRICAL_SHOCK``,
     ``MOTOR_ENCODER``, ``OVERLOAD``, ``INPUT_VOLTAGE``: the most serious bit set, see
     :meth:`for_hardware_status`), ``HARDWARE_ERROR`` when the status cannot be read.
+    ``FALLEN`` (the IMU's torso tilt beyond :attr:`StreamConfig.max_tilt_deg`) switches
+    torque off at once, without the stop ramp: a robot on the floor should not fight it.
     """
 
     COMPLETED = "completed"
@@ -60,6 +62,7 @@ class StopReason(_Named):
     PORT_LOST = "port_lost"
     TRACKING_ERROR = "tracking_error"
     SAFETY = "safety"
+    FALLEN = "fallen"
 
     @property
     def clean(self) -> bool:
@@ -132,6 +135,9 @@ class StreamConfig:
         warn_every_s: least time between two warnings about late cycles [s].
         return_delay_us: Return Delay Time the servos are configured with [us], even,
             0-508 (factory 500; 0 for streaming).
+        max_tilt_deg: torso tilt from the vertical [deg], as the IMU reads it (when the
+            stream reads one), beyond which the robot has fallen: the stream stops
+            (``fallen``) and torque goes off at once; ``None``: no fall check.
     """
 
     rate_hz: float = 125.0
@@ -146,6 +152,7 @@ class StreamConfig:
     read_retries: int = 0
     warn_every_s: float = 5.0
     return_delay_us: int = 0
+    max_tilt_deg: float | None = None
 
     def __post_init__(self) -> None:
         checks = [
@@ -163,6 +170,9 @@ class StreamConfig:
             (self.max_tracking_error_rad > 0, "max_tracking_error_rad must be positive"),
             (0 <= self.return_delay_us <= 508 and self.return_delay_us % 2 == 0,
              f"return_delay_us {self.return_delay_us} must be even, in [0, 508] us"),
+            (self.max_tilt_deg is None or (math.isfinite(self.max_tilt_deg)
+                                           and 0.0 < self.max_tilt_deg <= 180.0),
+             f"max_tilt_deg {self.max_tilt_deg} must be in (0, 180] degrees"),
         ]
         for ok, message in checks:
             if not ok:
@@ -203,6 +213,7 @@ class StreamStats:
     final_torque: TorqueState | None = None
     imu_reads: int = 0
     imu_failures: int = 0
+    max_tilt_deg: float = 0.0
     starts: list[float] = field(default_factory=list, repr=False)
     bus_times: list[float] = field(default_factory=list, repr=False)
 

@@ -166,9 +166,9 @@ def exit_status(stopped_reason: object) -> int:
     """The exit status of a stream that stopped for ``stopped_reason`` (a stop reason).
 
     0 when it ran its course (completed, its duration up, a ``stop`` command), 130 when a
-    signal stopped it, 2 after a fault (including a lost IMU and a servo's hardware error:
-    ``overheating``, ``overload``, ``input_voltage``, ``electrical_shock``,
-    ``motor_encoder``, ``hardware_error``).
+    signal stopped it, 2 after a fault (including a lost IMU, a fall, ``fallen``, and a
+    servo's hardware error: ``overheating``, ``overload``, ``input_voltage``,
+    ``electrical_shock``, ``motor_encoder``, ``hardware_error``).
     """
     reason = str(stopped_reason)
     return 0 if reason in _FINISHED else 130 if reason in _INTERRUPTED else 2

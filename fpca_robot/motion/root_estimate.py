@@ -270,7 +270,7 @@ def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: i
               true_root: FloatArray | None, params: RootParams | None,
               contact_params: ContactParams | None, contacts: str,
               rotations: FloatArray | None = None, roll_radius: float = 0.0,
-              rules: ScaleRules | None = None) -> RootResult:
+              rules: ScaleRules | None = None, spikes: bool = True) -> RootResult:
     """Root estimate from foot points relative to the pelvis (human or robot).
 
     Args:
@@ -286,13 +286,17 @@ def estimate_from_points(rel: FloatArray, initial: FloatArray, fps: float, up: i
         rotations: foot orientations, shape (T, 2, 3, 3), for rolling feet; ``None`` pins.
         roll_radius: height of the lowest foot point above the sole [m] when rolling.
         rules: the scaling rules of the contact thresholds; the defaults when ``None``.
+        spikes: replace stance steps that jump away from their neighbours (a capture's
+            jerks, :mod:`fpca_robot.motion.root_spikes`); off for exact kinematics, whose
+            pinned steps are the feet's own motion and must stay pinned.
     """
     if contacts not in CONTACT_SOURCES:
         raise RootInputError(f"contact source {contacts!r}: expected one of "
                              f"{', '.join(CONTACT_SOURCES)}")
 
     # a stance step no still foot gives is judged against the still speed of a standing body
-    spike_floor = (rules or ScaleRules()).froude_on * np.sqrt(GRAVITY * leg_length(rel, up))
+    spike_floor = (rules or ScaleRules()).froude_on * np.sqrt(GRAVITY * leg_length(rel, up)) \
+        if spikes else None
 
     def run(stance: NDArray[np.bool_]) -> RootEstimate:
         offsets = None if rotations is None else sole_offsets(rel, stance, up) + roll_radius

@@ -4,7 +4,7 @@ The ``l_heel``, ``l_toe``, ``r_heel`` and ``r_toe`` sites of the MuJoCo model, p
 ``q`` and ``root_quat`` (upright when absent), taken relative to the pelvis, go through the
 same estimate as a human motion's feet (:func:`fpca_robot.motion.root_estimate.
 estimate_from_points`); metres, Z up. The sites are on the flat sole, so the contact point
-is pinned.
+is pinned, and no stance step is replaced as a capture's jerk (the kinematics are exact).
 """
 
 from __future__ import annotations
@@ -109,7 +109,9 @@ def estimate_trajectory_root(traj: Trajectory, model: Any, *,
     rel = robot_foot_points(traj, model, progress)
     truth = None if traj.root_pos is None else np.asarray(traj.root_pos, dtype=np.float64)
     start = truth[0] if truth is not None else np.array([0.0, 0.0, -rel[0, ..., 2].min()])
-    return estimate_from_points(rel, start, traj.fps, 2, truth, params, contact_params, contacts)
+    # a robot trajectory is exact kinematics, no capture: no stance step is a capture's jerk
+    return estimate_from_points(rel, start, traj.fps, 2, truth, params, contact_params, contacts,
+                                spikes=False)
 
 
 def trajectory_with_root(traj: Trajectory, root: FloatArray) -> Trajectory:
