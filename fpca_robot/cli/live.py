@@ -25,6 +25,7 @@ examples:
   fpca-robot live robot_walk.npz --robot op3 --mock --commands steer.txt --stats-json s.json
   fpca-robot live robot_walk.npz --robot op3 --twin --duration 60 --clock emulated
   fpca-robot live robot_walk.npz --robot op3 --port /dev/ttyUSB0
+  fpca-robot live robot_walk.npz --robot op3 --twin --stabilizer --duration 60
 
 Commands, one a line (from --commands FILE, and typed on standard input):
   2.5 coef=0.1,-0.05     at walk time 2.5 s, blend to these coefficients
@@ -32,16 +33,28 @@ Commands, one a line (from --commands FILE, and typed on standard input):
   20 stop                ramp to a hold and stop
 On standard input the time may be left out (the command applies at once). Walk time
 starts when the safe start (a minimum-jerk move from the present pose) ends. A bad
-command is refused with a line on standard error and the robot goes on. Exit status:
-0 after --duration or a stop command, 2 bad input or a fault, 130 interrupted.
+command is refused with a line on standard error and the robot goes on.
+
+--stabilizer reads the IMU of the sub-controller (OpenCR, ID 200) over the bus every
+cycle and corrects the stance leg's goals, as play --stabilizer does; each foot's load
+weight comes from the streamed motion's support per gait phase (the feet's heights and
+the centre of mass in the synthesized cycle; the OP3 has no foot sensors). After 5 failed
+IMU reads in a row the stream stops (imu_lost): it ramps to a hold, torque on.
+
+Exit status: 0 after --duration or a stop command, 2 bad input or a fault (imu_lost
+included), 130 interrupted.
 """
 
 def _say(text: str) -> None:
     print(f"fpca-robot live: {text}", file=sys.stderr, flush=True)
 
 
-def _servos(robot: Any, emulated: bool, twin: bool) -> tuple[Any, Any]:
-    """The emulated bus (plain servos or the twin), standing; and the twin or ``None``."""
+def _servos(robot: Any, emulated: bool, twin: bool, imu: bool = False) -> tuple[Any, Any]:
+    """The emulated bus (plain servos or the twin), standing; and the twin or ``None``.
+
+    With ``imu`` the sub-controller (OpenCR, ID 200) joins the bus: the twin's follows the
+    simulated torso, the plain emulator's is at rest upright.
+    """
     import numpy as np
 
     from hw.emulator import VirtualBus
@@ -52,6 +65,10 @@ def _servos(robot: Any, emulated: bool, twin: bool) -> tuple[Any, Any]:
         from fpca_robot.twin.walk import make_twin
 
         t = make_twin(robot, realtime=not emulated)
+        if imu:
+            from fpca_robot.twin.imu import attach_imu
+
+            attach_imu(t)
         return t.bus, t
     group = ServoGroup(specs)
     standing = group.rad_to_ticks(np.clip(robot.standing_q(), group.min_rad, group.max_rad))
@@ -60,11 +77,18 @@ def _servos(robot: Any, emulated: bool, twin: bool) -> tuple[Any, Any]:
     for spec, ticks in zip(specs, standing.tolist(), strict=True):
         vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
                        return_delay_time=0)
+    if imu:
+        from hw.opencr import OpenCrEmulator
+
+        opencr = OpenCrEmulator()
+        vbus.add_device(opencr)
+        opencr.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665))
     return vbus, None
 
 
 def _synth(args: argparse.Namespace, robot: Any, model: Any) -> Any:
     from fpca_robot.errors import ConfigError
+    from fpca_robot.live.support import PhaseSupport
     from fpca_robot.live.synth import LiveSynth
 
     unknown = [n for n in model.joint_names if n not in robot.joint_names]
@@ -75,7 +99,9 @@ def _synth(args: argparse.Namespace, robot: Any, model: Any) -> Any:
     lo, hi = robot.position_limits()
     return LiveSynth(model, lo[idx], hi[idx], robot.velocity_limits()[idx],
                      cycle_s=args.cycle_s, blend_cycles=args.blend_cycles,
-                     initial=None if args.coef is None else parse_floats(args.coef, "--coef"))
+                     initial=None if args.coef is None else parse_floats(args.coef, "--coef"),
+                     support=PhaseSupport(robot, model.joint_names) if args.stabilizer
+                     else None)
 
 
 def run_live_command(args: argparse.Namespace) -> int:
@@ -84,9 +110,11 @@ def run_live_command(args: argparse.Namespace) -> int:
     from fpca_robot.fileio import atomic_write
     from fpca_robot.live.commands import read_commands
     from fpca_robot.live.session import prepare_commands, read_stream, run_live
+    from fpca_robot.live.stabilize import LiveStabilizer
     from fpca_robot.model.robot_file import load_robot_model
     from fpca_robot.robot import load_robot
     from hw.bus import DynamixelBus
+    from hw.imu import ImuReader
     from hw.ports import EmulatedPortHandler
     from hw.streamer import StreamConfig, Streamer, TorqueState
     from hw.units import ServoGroup
@@ -96,7 +124,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         raise ConfigError("--clock emulated needs the emulated servos (--mock or --twin)")
     if emulated and args.duration is None:
         raise ConfigError("--clock emulated needs --duration (nothing else ends the session)")
-    robot = load_robot(args.robot, require_mjcf=bool(args.twin))
+    robot = load_robot(args.robot, require_mjcf=bool(args.twin or args.stabilizer))
     model = load_robot_model(args.model)
     synth = _synth(args, robot, model)
     bad: list[tuple[str, str]] = []
@@ -116,9 +144,10 @@ def run_live_command(args: argparse.Namespace) -> int:
         port: Any = args.port
         timing: dict[str, Any] = {}
     else:
-        vbus, twin = _servos(robot, emulated, bool(args.twin))
+        vbus, twin = _servos(robot, emulated, bool(args.twin), imu=bool(args.stabilizer))
         port = EmulatedPortHandler(vbus, "twin" if twin else "mock")
         timing = {"clock": vbus.now, "sleep": vbus.advance} if emulated else {}
+    stab = LiveStabilizer(robot, synth) if args.stabilizer else None
     if not args.no_stdin:
         read_stream(synth, sys.stdin, "stdin", _say)
     page = None
@@ -134,11 +163,14 @@ def run_live_command(args: argparse.Namespace) -> int:
         try:
             bus = DynamixelBus(port, baud=baud, torque_off_on_close=True)
             _say(f"{len(group)} joints at {rate:g} Hz on {where}, cycle {synth.cycle_s:.3g} s, "
-                 f"blend {synth.blend_s:.3g} s; "
+                 f"blend {synth.blend_s:.3g} s"
+                 f"{', stabilizer on (IMU at ID 200)' if args.stabilizer else ''}; "
                  f"{'' if args.no_stdin else 'commands on standard input; '}Ctrl-C stops "
                  "safely")
             try:
-                streamer = Streamer(bus, group, config=config, **timing)
+                reader = ImuReader(bus) if args.stabilizer else None
+                streamer = Streamer(bus, group, config=config, imu=reader, correct=stab,
+                                    imu_required=stab is not None, **timing)
                 report = run_live(streamer, synth, args.duration)
                 if TorqueState(report["final_torque"]).on:
                     bus.torque_off_on_close = False
@@ -150,7 +182,8 @@ def run_live_command(args: argparse.Namespace) -> int:
             if page is not None:
                 page.close()
     report.update(model=str(args.model), port=args.port or ("twin" if twin else "mock"),
-                  clock=args.clock, baud=baud, joints=list(group.names))
+                  clock=args.clock, baud=baud, joints=list(group.names),
+                  stabilizer=stab.summary() if stab is not None else None)
     if twin is not None:
         from fpca_robot.demo.stream import _twin_figures
 
@@ -209,6 +242,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--clock", choices=("wall", "emulated"), default="wall",
                    help="emulated servos on the emulator's own clock run as fast as the "
                    "machine can (needs --duration) (default: %(default)s)")
+    p.add_argument("--stabilizer", action="store_true",
+                   help="closed loop: read the IMU (sub-controller, ID 200) over the bus each "
+                   "cycle and correct the stance leg's goals, foot loads from the motion's "
+                   "support per gait phase (see below)")
     p.add_argument("--web", action="store_true",
                    help="serve a control page (sliders per coefficient, clips, stop, rate and "
                    "limit margin)")

@@ -16,8 +16,11 @@ coefficients whose cycle keeps every joint inside its position limits and inside
 fraction ``velocity_margin`` of its velocity limit, at ``n_check`` phases); the rest of
 the velocity limit is headroom for the blend's own rate ``A(phase) alpha'(t)``. The blend
 then reaches it within ``blend_s`` (at most one gait cycle). An optional per-cycle
-``correction(u, goal) -> goal`` (a balance stabilizer) is applied last. The streamer's
-safety guard still limits every goal it sends.
+``correction(u, goal) -> goal`` is applied last. The streamer's safety guard still limits
+every goal it sends. With a ``support`` (:class:`~fpca_robot.live.support.PhaseSupport`)
+each target's foot-load table is computed when it is prepared, and :meth:`LiveSynth.shares`
+gives the balance stabilizer each foot's share at the present phase, mixed through blends
+(:class:`~fpca_robot.live.support.SupportBlend`).
 
 The compute figures are per cycle: ``compute_us_*`` the control thread's CPU time
 (``time.thread_time``: the loop's own work, not the time other processes held the core),
@@ -40,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from fpca_robot.errors import SynthesisError
 from fpca_robot.live.blend import Blend
 from fpca_robot.live.commands import Command, CommandError
+from fpca_robot.live.support import PhaseSupport, SupportBlend
 from fpca_robot.model.robot_model import RobotMotionModel
 
 __all__ = ["FrameEvaluator", "LiveSynth", "Prepared"]
@@ -93,6 +97,7 @@ class Prepared:
         changed: the limits moved the request.
         solve_us: time of the limit QP [us].
         received_s: ``time.monotonic()`` when the command was received.
+        support: the target's foot-load table, shape (P, 2), when the synth has a support.
     """
 
     command: Command
@@ -102,6 +107,7 @@ class Prepared:
     changed: bool
     solve_us: float
     received_s: float = 0.0
+    support: FloatArray | None = None
 
 
 class LiveSynth:
@@ -118,6 +124,7 @@ class LiveSynth:
         initial: the starting coefficients (made feasible); default the mean (zeros).
         correction: ``(u, goal) -> goal`` applied to every goal (e.g. a stabilizer).
         on_stop: called when a ``stop`` command applies.
+        support: foot loads per phase for the stabilizer (:meth:`shares`); ``None``: none.
 
     Raises:
         SynthesisError: a non-periodic model, bad settings, or infeasible initial
@@ -129,7 +136,8 @@ class LiveSynth:
                  blend_cycles: float = 0.75, velocity_margin: float = 0.8,
                  n_check: int = 200, initial: ArrayLike | None = None,
                  correction: Correction | None = None,
-                 on_stop: Callable[[], None] | None = None) -> None:
+                 on_stop: Callable[[], None] | None = None,
+                 support: PhaseSupport | None = None) -> None:
         if not model.periodic:
             raise SynthesisError("live synthesis needs a periodic (Fourier) robot model of "
                                  "gait cycles; this one is fitted with a B-spline basis")
@@ -150,6 +158,9 @@ class LiveSynth:
         self.correction, self.on_stop = correction, on_stop
         start = self.feasible(np.zeros(model.n_components) if initial is None else initial)
         self.blend = Blend(start[0])
+        self.support = support
+        self.loads = None if support is None else \
+            SupportBlend(support.table(model, start[0]), start[0])
         self.evaluator = FrameEvaluator(model)
         self.pending: list[Prepared] = []
         self.inbox: queue.SimpleQueue[Prepared] = queue.SimpleQueue()
@@ -161,6 +172,7 @@ class LiveSynth:
         self.cycle_starts: list[float] = []
         self.outside_limits = 0
         self.last_u = 0.0
+        self.last_phase = 0.0
         self.stopped = False
 
     # -- targets ----------------------------------------------------------------------
@@ -205,8 +217,9 @@ class LiveSynth:
             alpha, changed = self.feasible(requested)
         except SynthesisError as exc:
             raise CommandError(f"{cmd.text!r}: {exc}") from None
+        table = None if self.support is None else self.support.table(model, alpha)
         return Prepared(cmd, source, requested, alpha, changed,
-                        (time.perf_counter() - t0) * 1e6, received)
+                        (time.perf_counter() - t0) * 1e6, received, table)
 
     def schedule(self, prepared: Prepared) -> None:
         """Queue a prepared command (thread-safe; applied at its time or at once)."""
@@ -234,6 +247,8 @@ class LiveSynth:
             if self.on_stop is not None:
                 self.on_stop()
             return
+        if self.loads is not None and p.support is not None:
+            self.loads.start(self.blend.alpha(u), p.alpha, p.support)
         self.blend.start(u, p.alpha, self.blend_s)
         entry.update(coef=[float(v) for v in p.requested],
                      coef_applied=[float(v) for v in p.alpha], limited=p.changed,
@@ -266,7 +281,8 @@ class LiveSynth:
         while self.pending and (self.pending[0].command.t_s is None
                                 or self.pending[0].command.t_s <= u + 1e-9):
             self._apply(self.pending.pop(0), u)
-        q = self.evaluator.frame(self.blend.alpha(u), self.phase(u))
+        phase = self.phase(u)
+        q = self.evaluator.frame(self.blend.alpha(u), phase)
         if self.correction is not None:
             q = np.asarray(self.correction(u, q), dtype=np.float64)
         margin = float(np.min(np.minimum(q - self.q_min, self.q_max - q)))
@@ -275,10 +291,26 @@ class LiveSynth:
         self.min_margin_rad = min(self.min_margin_rad, margin)
         self.last_margin_rad = margin
         self.cycle_starts.append(time.monotonic())
-        self.last_u = u
+        self.last_u, self.last_phase = u, phase
         self.compute_s.append(time.thread_time() - c0)
         self.compute_wall_s.append(time.perf_counter() - t0)
         return q
+
+    def shares(self, u: float | None) -> FloatArray:
+        """Each foot's share (left, right) of the load at walk time ``u`` [s], shape (2,).
+
+        Equal shares before the walk (``None``) or without a support. Call it after
+        :meth:`goal` for the same ``u`` (it reads the phase of that goal).
+        """
+        if u is None or self.loads is None:
+            return np.full(2, 0.5)
+        return self.loads.shares(self.blend.alpha(u), self.last_phase)
+
+    def add_compute(self, cpu_s: float, wall_s: float) -> None:
+        """Count work done for the last goal outside :meth:`goal` (the stabilizer) [s]."""
+        if self.compute_s:
+            self.compute_s[-1] += cpu_s
+            self.compute_wall_s[-1] += wall_s
 
     def stats(self) -> dict[str, Any]:
         """The synthesis figures of the session (JSON-ready)."""

@@ -38,3 +38,29 @@ def live_model(cycle_s: float = 1.2) -> tuple[RobotMotionModel, RobotConfig]:
     model = RobotMotionModel.fit(clips, robot.joint_names, [cycle_s] * len(clips),
                                  n_basis=9, n_components=2)
     return model, robot
+
+
+def stepping_model(cycle_s: float = 1.2) -> tuple[RobotMotionModel, RobotConfig]:
+    """A model whose feet lift in turn (each leg bends in its half cycle, foot flat).
+
+    Bending a leg by ``d`` at the knee and ``d / 2`` at the hip and ankle (the standing
+    pose's proportions) shortens it, so its foot leaves the floor (a few cm at the peak).
+    """
+    robot = load_robot("op3", require_mjcf=False)
+    rng = np.random.default_rng(1)
+    stand, names = robot.standing_q(), robot.joint_names
+    tau = np.arange(100) / 100
+    clips = []
+    for _ in range(5):
+        lift, swing = rng.uniform(0.4, 0.7), rng.uniform(0.0, 0.3)
+        q = np.tile(stand, (tau.size, 1))
+        q[:, names.index("l_sho_pitch")] += swing * np.sin(2 * np.pi * tau)
+        for side, shift, sign in (("l", 0.0, 1.0), ("r", 0.5, -1.0)):
+            d = lift * np.clip(np.sin(2 * np.pi * (tau - shift)), 0.0, None) ** 2
+            q[:, names.index(f"{side}_knee")] += sign * d
+            q[:, names.index(f"{side}_hip_pitch")] -= sign * d / 2
+            q[:, names.index(f"{side}_ank_pitch")] += sign * d / 2
+        clips.append(q)
+    model = RobotMotionModel.fit(clips, names, [cycle_s] * len(clips), n_basis=11,
+                                 n_components=2)
+    return model, robot
