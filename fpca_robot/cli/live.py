@@ -104,6 +104,24 @@ def _synth(args: argparse.Namespace, robot: Any, model: Any) -> Any:
                      else None)
 
 
+def _page(args: argparse.Namespace, robot: Any, synth: Any, twin: Any) -> Any:
+    """The control page, with the view of the robot where the robot has a scene."""
+    from fpca_robot.live.view import RobotView, commanded_pose, twin_pose
+    from fpca_robot.live.web import ControlPage
+
+    view = None
+    if args.view_hz > 0 and robot.scene_path is not None:
+        pose = twin_pose(twin) if twin is not None else commanded_pose(synth, robot)
+        view = RobotView(robot.scene_path, robot.joint_names, pose, hz=args.view_hz).start()
+    elif args.view_hz > 0:
+        _say(f"no view of the robot: robot config {robot.source or args.robot} names no scene")
+    page = ControlPage(synth, args.host, args.web_port, view=view).start()
+    _say(f"control page at {page.url} (view: "
+         f"{'the twin' if twin is not None else 'the commanded pose'} at {args.view_hz:g} Hz)"
+         if view is not None else f"control page at {page.url}")
+    return page
+
+
 def run_live_command(args: argparse.Namespace) -> int:
     """Run a live session."""
     from fpca_robot.errors import ConfigError
@@ -125,6 +143,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     if emulated and args.duration is None:
         raise ConfigError("--clock emulated needs --duration (nothing else ends the session)")
     robot = load_robot(args.robot, require_mjcf=bool(args.twin or args.stabilizer))
+    if args.autostart and not args.web:
+        raise ConfigError("--autostart needs --web (without it the walk starts at once)")
     model = load_robot_model(args.model)
     synth = _synth(args, robot, model)
     bad: list[tuple[str, str]] = []
@@ -152,10 +172,15 @@ def run_live_command(args: argparse.Namespace) -> int:
         read_stream(synth, sys.stdin, "stdin", _say)
     page = None
     if args.web:
-        from fpca_robot.live.web import ControlPage
-
-        page = ControlPage(synth, args.host, args.web_port).start()
-        _say(f"control page at {page.url}")
+        page = _page(args, robot, synth, twin)
+        if not args.autostart:
+            _say(f"waiting for start on the control page ({page.url}); Ctrl-C quits")
+            try:
+                page.wait_start()
+            except KeyboardInterrupt:
+                page.close()
+                _say("interrupted before start; the servos were not touched")
+                return 130
     where = args.port or ("the servo twin" if twin else "the emulator")
     with warnings_as_lines("live"):
         if twin is not None:
@@ -247,8 +272,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                    "cycle and correct the stance leg's goals, foot loads from the motion's "
                    "support per gait phase (see below)")
     p.add_argument("--web", action="store_true",
-                   help="serve a control page (sliders per coefficient, clips, stop, rate and "
-                   "limit margin)")
+                   help="serve a control page (start/stop, sliders per coefficient, clips, "
+                   "rate and limit margin, a view of the robot); the walk waits for its "
+                   "start button")
+    p.add_argument("--autostart", action="store_true",
+                   help="with --web: start at once instead of waiting for the start button")
+    p.add_argument("--view-hz", type=float, default=4.0, metavar="HZ",
+                   help="with --web: frames per second of the robot's view, rendered in "
+                   "another process while the page is open (0: no view) "
+                   "(default: %(default)s)")
     p.add_argument("--host", default="127.0.0.1",
                    help="address of the control page (default: %(default)s, the loopback)")
     p.add_argument("--web-port", type=int, default=8765, metavar="N",

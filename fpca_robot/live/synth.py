@@ -173,6 +173,7 @@ class LiveSynth:
         self.outside_limits = 0
         self.last_u = 0.0
         self.last_phase = 0.0
+        self.last_goal: FloatArray | None = None
         self.stopped = False
 
     # -- targets ----------------------------------------------------------------------
@@ -291,7 +292,7 @@ class LiveSynth:
         self.min_margin_rad = min(self.min_margin_rad, margin)
         self.last_margin_rad = margin
         self.cycle_starts.append(time.monotonic())
-        self.last_u, self.last_phase = u, phase
+        self.last_u, self.last_phase, self.last_goal = u, phase, q
         self.compute_s.append(time.thread_time() - c0)
         self.compute_wall_s.append(time.perf_counter() - t0)
         return q

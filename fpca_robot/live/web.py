@@ -2,17 +2,22 @@
 
 :class:`ControlPage` serves (standard library ``http.server``, on the loopback by default):
 
-- ``GET /``: the page: one slider per coefficient over +-3 sqrt(lambda_i), a button per
-  training clip, a stop button, and the loop's phase, coefficients, rate and limit margin
-  refreshed from ``/state`` four times a second;
-- ``GET /state``: JSON (``u_s``, ``phase``, ``alpha``, ``target``, ``rate_hz``,
-  ``min_margin_rad``, ``margin_rad`` (the last goal's), ``commands`` applied, ``stopped``);
+- ``GET /``: the page: a start and a stop button, one slider per coefficient over
+  +-3 sqrt(lambda_i), a button per training clip, the view of the robot, and the loop's
+  phase, coefficients, rate and limit margin refreshed from ``/state`` four times a second;
+- ``GET /state``: JSON (``started``, ``running`` (the loop has made a goal), ``u_s``,
+  ``phase``, ``alpha``, ``target``, ``rate_hz``, ``min_margin_rad``, ``margin_rad`` (the
+  last goal's), ``commands`` applied, ``stopped``, ``view_frames``, ``view_error``);
+- ``GET /view.jpg``: the latest picture of the robot (:class:`~fpca_robot.live.view.RobotView`:
+  the twin's MuJoCo render, or the commanded pose drawn kinematically); 503 before the
+  first frame or without a view, with the reason;
+- ``POST /start``: start the walk (sets :attr:`ControlPage.started`, which the session
+  waits for; ``{"ok": true}``; again while it runs: nothing more);
 - ``POST /command``: one command line in the body, the syntax of
   :mod:`fpca_robot.live.commands` without a time (``coef=...``, ``clip=NAME``, ``stop``);
   it is prepared (limit QP) on the server's thread and applied at the next cycle. The
-  reply is ``{"ok": true}`` or ``{"ok": false, "error": ...}`` with status 400.
-
-Not served: a view of the robot (no MuJoCo render or 3D view yet).
+  reply is ``{"ok": true}`` or ``{"ok": false, "error": ...}`` with status 400. ``stop``
+  ramps the robot to a hold and ends the session.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 
 from fpca_robot.live.commands import CommandError, parse_command
 from fpca_robot.live.synth import LiveSynth
+from fpca_robot.live.view import RobotView
 
 __all__ = ["ControlPage"]
 
@@ -36,10 +42,14 @@ _PAGE = """<!doctype html>
 input[type=range]{{width:30em}} #state{{font-family:monospace;white-space:pre}}</style>
 </head><body>
 <h1>fpca-robot live</h1>
+<div class="row"><button id="start" onclick="start()">start</button>
+<button id="stop" onclick="send('stop')">stop</button></div>
+<div style="display:flex;gap:2em"><div>
 {sliders}
 <div class="row">{clips}</div>
-<div class="row"><button id="stop" onclick="send('stop')">stop</button></div>
-<div id="state">waiting for the loop...</div>
+<div id="state">waiting for start...</div></div>
+<div><img id="view" alt="the robot" width="320" height="240"><div id="viewinfo"></div></div>
+</div>
 <script>
 const n = {n};
 function send(line) {{
@@ -56,8 +66,29 @@ for (let i = 0; i < n; i++) {{
   s.addEventListener('input', () => {{ document.getElementById('v' + i).textContent = s.value; }});
   s.addEventListener('change', coefs);
 }}
+function start() {{
+  return fetch('/start', {{method: 'POST'}}).then(r => r.json()).then(j => {{
+    document.getElementById('reply').textContent = 'started'; }});
+}}
+let viewBusy = false;
+function refreshView() {{
+  if (viewBusy) return;
+  viewBusy = true;
+  const img = new Image();
+  img.onload = () => {{ document.getElementById('view').src = img.src; viewBusy = false; }};
+  img.onerror = () => {{ viewBusy = false; }};
+  img.src = '/view.jpg?t=' + Date.now();
+}}
 function poll() {{
   fetch('/state').then(r => r.json()).then(s => {{
+    document.getElementById('start').disabled = s.started;
+    document.getElementById('viewinfo').textContent = s.view_error ||
+      (s.view_frames + ' frames');
+    if (!s.running) {{
+      document.getElementById('state').textContent = s.started ? 'starting...' :
+        'waiting for start';
+      return;
+    }}
     document.getElementById('state').textContent =
       'walk time ' + s.u_s.toFixed(2) + ' s, phase ' + s.phase.toFixed(3) +
       '\\ncoefficients ' + s.alpha.map(x => x.toFixed(3)).join(', ') +
@@ -66,6 +97,7 @@ function poll() {{
   }}).catch(() => {{}});
 }}
 setInterval(poll, 250);
+setInterval(refreshView, 250);
 </script>
 <div id="reply"></div>
 </body></html>
@@ -79,10 +111,16 @@ class ControlPage:
         synth: the live goal source.
         host: address to bind (default the loopback).
         port: TCP port (0: any free one; see :attr:`url`).
+        view: the picture of the robot for ``/view.jpg``; ``None``: none.
+
+    Attributes:
+        started: set by ``POST /start`` (or :meth:`start_walk`); the session waits on it.
     """
 
-    def __init__(self, synth: LiveSynth, host: str = "127.0.0.1", port: int = 0) -> None:
-        self.synth = synth
+    def __init__(self, synth: LiveSynth, host: str = "127.0.0.1", port: int = 0, *,
+                 view: RobotView | None = None) -> None:
+        self.synth, self.view = synth, view
+        self.started = threading.Event()
         page = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -101,10 +139,22 @@ class ControlPage:
                     self._reply(200, page.html().encode(), "text/html; charset=utf-8")
                 elif self.path == "/state":
                     self._reply(200, json.dumps(page.state()).encode(), "application/json")
+                elif self.path.split("?", 1)[0] == "/view.jpg":
+                    jpeg = page.view.jpeg() if page.view is not None else None
+                    if jpeg is None:
+                        why = "no view of the robot" if page.view is None else \
+                            page.view.error or "no frame yet"
+                        self._reply(503, why.encode(), "text/plain")
+                    else:
+                        self._reply(200, jpeg, "image/jpeg")
                 else:
                     self._reply(404, b"not found", "text/plain")
 
             def do_POST(self) -> None:  # noqa: N802
+                if self.path == "/start":
+                    page.start_walk()
+                    self._reply(200, b'{"ok": true}', "application/json")
+                    return
                 if self.path != "/command":
                     self._reply(404, b"not found", "text/plain")
                     return
@@ -133,9 +183,20 @@ class ControlPage:
         return self
 
     def close(self) -> None:
-        """Stop serving."""
+        """Stop serving (and the view)."""
         self.server.shutdown()
         self.server.server_close()
+        if self.view is not None:
+            self.view.close()
+
+    def start_walk(self) -> None:
+        """What the start button does: let the waiting session begin."""
+        self.started.set()
+
+    def wait_start(self, poll_s: float = 0.2) -> None:
+        """Block until start (Ctrl-C still interrupts: the wait wakes every ``poll_s``)."""
+        while not self.started.wait(poll_s):
+            pass
 
     def html(self) -> str:
         """The page, with a slider per coefficient and a button per clip."""
@@ -158,7 +219,11 @@ class ControlPage:
         starts = s.cycle_starts[-126:]
         rate = (len(starts) - 1) / (starts[-1] - starts[0]) \
             if len(starts) > 1 and starts[-1] > starts[0] else 0.0
-        return {"u_s": u, "phase": s.phase(u), "alpha": s.blend.alpha(u).tolist(),
+        view = self.view
+        return {"started": self.started.is_set(), "running": s.last_goal is not None,
+                "view_frames": view.frames if view is not None else 0,
+                "view_error": (view.error if view is not None else "no view of the robot"),
+                "u_s": u, "phase": s.last_phase, "alpha": s.blend.alpha(u).tolist(),
                 "target": s.blend.target.tolist(), "rate_hz": rate,
                 "margin_rad": s.last_margin_rad,
                 "min_margin_rad": float(s.min_margin_rad)

@@ -60,7 +60,8 @@ def test_page_serves_state_and_refuses_bad_commands() -> None:
         page.close()
 
 
-def test_a_slider_moved_in_the_browser_changes_the_coefficients() -> None:
+def _browser():  # type: ignore[no-untyped-def]
+    """Headless system Chromium under Selenium (skips where there is none)."""
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     driver_path = shutil.which("chromedriver")
     if chromium is None or driver_path is None:
@@ -77,6 +78,11 @@ def test_a_slider_moved_in_the_browser_changes_the_coefficients() -> None:
         browser = webdriver.Chrome(service=Service(driver_path), options=options)
     except Exception as exc:  # the browser could not start here
         pytest.skip(f"headless Chromium does not start: {exc}")
+    return browser
+
+
+def test_a_slider_moved_in_the_browser_changes_the_coefficients() -> None:
+    browser = _browser()
     synth = _synth()
     page = ControlPage(synth).start()
     done = threading.Event()
@@ -114,5 +120,74 @@ def test_a_slider_moved_in_the_browser_changes_the_coefficients() -> None:
     finally:
         done.set()
         loop.join(timeout=5)
+        browser.quit()
+        page.close()
+
+
+def _wait(what, timeout: float = 30.0):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = what()
+        if value:
+            return value
+        time.sleep(0.1)
+    return what()
+
+
+_PIXELS = """const img = document.getElementById('view');
+if (!img.complete || img.naturalWidth === 0) return null;
+const c = document.createElement('canvas');
+c.width = img.naturalWidth; c.height = img.naturalHeight;
+c.getContext('2d').drawImage(img, 0, 0);
+return c.toDataURL('image/png');"""
+
+
+def test_the_start_button_starts_the_loop_and_the_view_follows_the_robot() -> None:
+    from fpca_robot.live.view import RobotView, commanded_pose
+
+    browser = _browser()
+    synth = _synth()
+    view = RobotView(ROBOT.scene_path, ROBOT.joint_names, commanded_pose(synth, ROBOT),
+                     hz=5.0).start()
+    page = ControlPage(synth, view=view).start()
+    done = threading.Event()
+
+    def session() -> None:  # as the CLI: wait for start, then the loop
+        while not page.started.wait(0.1):
+            if done.is_set():
+                return
+        t0 = time.monotonic()
+        while not done.is_set():
+            synth.goal(time.monotonic() - t0)
+            time.sleep(0.008)
+
+    thread = threading.Thread(target=session, daemon=True)
+    thread.start()
+    try:
+        browser.set_page_load_timeout(30)
+        browser.get(page.url)
+        state = browser.find_element("id", "state")
+        assert _wait(lambda: "waiting for start" in state.text, 10)
+        time.sleep(0.5)
+        assert synth.last_goal is None and not page.started.is_set()  # nothing moves yet
+        browser.find_element("id", "start").click()
+        assert _wait(lambda: synth.last_goal is not None), "start did not start the loop"
+        assert _wait(lambda: "walk time" in state.text, 10)
+        assert browser.find_element("id", "start").get_attribute("disabled") is not None
+        # The view: frames of the moving robot, each one another picture.
+        first = _wait(lambda: browser.execute_script(_PIXELS), 60)
+        if first is None:
+            pytest.skip(f"no view of the robot here: {view.error or 'no frame in 60 s'}")
+        u0 = synth.last_u
+        later = _wait(lambda: (synth.last_u > u0 + 0.3 and
+                               browser.execute_script(_PIXELS) not in (None, first))
+                      and browser.execute_script(_PIXELS), 30)
+        assert later and later != first, "the view did not change while the robot moved"
+        assert view.frames >= 2 and view.error == ""
+        info = browser.find_element("id", "viewinfo").text
+        assert "frames" in info
+    finally:
+        done.set()
+        thread.join(timeout=5)
         browser.quit()
         page.close()
