@@ -6,12 +6,23 @@ numbers), and the whole per-cycle work of :meth:`LiveSynth.goal` (commands, blen
 frame), CPU and wall p50 / p99 over many cycles, as fractions of the 8 ms cycle at 125 Hz.
 (2) Command-to-motion latency on the emulated servos in real time: commands written to
 a pipe (as on standard input) while the robot walks; latency from a line's arrival to
-the first goal the blend moves (parse, the limit QP, the wait for the next cycle),
-against the 8 ms cycle.
+the first goal the blend moves (parse, the limit QP, the foot-load table with the
+stabilizer, the wait for the next cycle), against the 8 ms cycle. The session runs three
+ways, each against the plain one (same seconds, back to back): plain; with the
+stabilizer (the sub-controller on the bus, its IMU tilted 0.05 rad so every cycle makes
+a correction: the IMU read, the foot loads at the phase, the stance leg's correction,
+all counted in ``compute_us``); and with the control page's view of the robot rendering
+the commanded pose in its child process at 4 Hz while a viewer fetches it (the loop's
+rate, jitter and overruns say whether rendering slows the loop).
+(3) With ``--support``: the live foot loads (kinematics of the synthesized cycle,
+:mod:`fpca_robot.live.support`) against the planned support of balanced walks
+(``play --stabilizer``'s): mean and 90th percentile of the difference of the left share
+over the walks' middle (slow: each walk is planned, tens of seconds).
 
 The model is ``out/robot_model.npz`` (``fpca-robot demo``) when present, else a small
 fitted one. Run: ``python benchmarks/bench_live.py [--model out/robot_model.npz]
-[--seconds 8]``.
+[--seconds 8] [--support]``. On a shared machine the real-time figures move with the
+load: the load average is printed.
 """
 
 from __future__ import annotations
@@ -26,12 +37,17 @@ from pathlib import Path
 import numpy as np
 
 from fpca_robot.live.session import read_stream, run_live
+from fpca_robot.live.stabilize import LiveStabilizer
+from fpca_robot.live.support import PhaseSupport
 from fpca_robot.live.synth import FrameEvaluator, LiveSynth
+from fpca_robot.live.view import RobotView, commanded_pose
 from fpca_robot.model.robot_file import load_robot_model
 from fpca_robot.model.robot_model import RobotMotionModel
 from fpca_robot.robot import load_robot
 from hw.bus import DynamixelBus
 from hw.emulator import VirtualBus
+from hw.imu import ImuReader
+from hw.opencr import OpenCrEmulator
 from hw.ports import EmulatedPortHandler
 from hw.streamer import StreamConfig, Streamer
 from hw.units import ServoGroup
@@ -81,11 +97,13 @@ def _frames(model: RobotMotionModel, n: int = 5000) -> None:
     print(f"  frame speed-up against the peer (CPU, mean): {peer / ours:.1f}x")
 
 
-def _session(model: RobotMotionModel, seconds: float) -> None:
+def _session(model: RobotMotionModel, seconds: float, how: str = "plain") -> dict:
     robot = load_robot("op3", require_mjcf=False)
     idx = [robot.index(n) for n in model.joint_names]
     lo, hi = robot.position_limits()
-    synth = LiveSynth(model, lo[idx], hi[idx], robot.velocity_limits()[idx])
+    stabilizer = how == "stabilizer"
+    synth = LiveSynth(model, lo[idx], hi[idx], robot.velocity_limits()[idx],
+                      support=PhaseSupport(robot, model.joint_names) if stabilizer else None)
     specs = {s.name: s for s in robot.servo_specs()}
     group = ServoGroup(specs[n] for n in model.joint_names)
     standing = group.rad_to_ticks(np.clip(robot.standing_q()[idx], group.min_rad,
@@ -94,6 +112,25 @@ def _session(model: RobotMotionModel, seconds: float) -> None:
     for spec, ticks in zip(group.specs, standing.tolist(), strict=True):
         vbus.add_servo(spec.servo_id, spec.model, present_position=int(ticks),
                        return_delay_time=0)
+    if stabilizer:
+        board = OpenCrEmulator()
+        vbus.add_device(board)
+        board.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665), (0.0, 0.05, 0.0))
+    view = None
+    if how == "view":
+        view = RobotView(robot.scene_path, robot.joint_names, commanded_pose(synth, robot),
+                         hz=4.0).start()
+        t0 = time.monotonic()
+        while view.frames == 0 and not view.error and time.monotonic() - t0 < 90:
+            view.jpeg()  # a viewer: the page asks for the picture
+            time.sleep(0.1)
+        stop_viewer = threading.Event()
+
+        def viewer() -> None:
+            while not stop_viewer.wait(0.25):
+                view.jpeg()
+
+        threading.Thread(target=viewer, daemon=True).start()
     rfd, wfd = os.pipe()
     read_stream(synth, os.fdopen(rfd, "r"), "pipe")
     sd = model.stddevs
@@ -109,10 +146,21 @@ def _session(model: RobotMotionModel, seconds: float) -> None:
                 time.sleep(max(seconds - 2.0, 1.0) / len(lines))
 
     threading.Thread(target=writer, daemon=True).start()
+    frames0 = view.frames if view is not None else 0
     with DynamixelBus(EmulatedPortHandler(vbus), torque_off_on_close=False) as bus:
+        stab = LiveStabilizer(robot, synth) if stabilizer else None
         streamer = Streamer(bus, group, config=StreamConfig(rate_hz=125.0),
-                            handle_signals=False)
+                            handle_signals=False, imu=ImuReader(bus) if stab else None,
+                            correct=stab, imu_required=stab is not None)
         rep = run_live(streamer, synth, seconds)
+    if view is not None:
+        stop_viewer.set()
+        rep["view_frames"] = view.frames - frames0
+        rep["view_error"] = view.error
+        view.close()
+    if stab is not None:
+        rep["stabilizer"] = stab.summary()
+    print(f"  [{how}]")
     applied = [c for c in rep["commands"] if "latency_ms" in c]
     lat = [c["latency_ms"] for c in applied]
     solve = [c["solve_us"] / 1e3 for c in applied]
@@ -128,12 +176,49 @@ def _session(model: RobotMotionModel, seconds: float) -> None:
               f"of which the limit QP median {np.median(solve):.1f} ms")
     print(f"  limit violations sent {rep['limit_violations_sent']}, goals outside the limits "
           f"{rep['goals_outside_limits']}")
+    if stab is not None:
+        print(f"  stabilizer: {rep['stabilizer']['fresh_imu_cycles']} fresh IMU cycles, "
+              f"largest correction {rep['stabilizer']['max_correction_rad']:.4f} rad")
+    if view is not None:
+        err = f" ({rep['view_error']})" if rep["view_error"] else ""
+        print(f"  view: {rep['view_frames']} frames rendered during the session "
+              f"({rep['view_frames'] / seconds:.1f}/s){err}")
+    return rep
+
+
+def _support() -> None:
+    from dataclasses import replace
+
+    from fpca_robot.balance.config import balance_config
+    from fpca_robot.balance.retarget import balanced_retarget
+    from fpca_robot.balance.streaming import planned_support
+    from fpca_robot.demo.family import generate_clip
+    from fpca_robot.retarget import retarget
+
+    robot = load_robot("op3")
+    cfg = replace(balance_config(robot), cycles=4)
+    ps = PhaseSupport(robot, robot.joint_names)
+    for family, index in (("walk", 0), ("shuffle", 0), ("walk", 1)):
+        motion = generate_clip(family, seed=0, clip_index=index, n_cycles=1, fps=30.0)
+        source = retarget(motion, robot, "ik", periodic=True)
+        traj = balanced_retarget(motion, robot, source, periodic=True, config=cfg).trajectory
+        planned = planned_support(robot, traj)
+        goals = traj.q if traj.goal_offset is None else traj.q + traj.goal_offset
+        _, weight = ps.heights(goals)  # what the live support sees: the servo goals
+        n = goals.shape[0]
+        mid = slice(int(0.2 * n), int(0.8 * n))
+        d = np.abs(weight[mid, 0] - planned.weight[mid, 0])
+        print(f"  {family}_{index:03d}: left share against the planned support: mean "
+              f"{d.mean():.3f}, p90 {np.percentile(d, 90):.3f}, max {d.max():.3f} "
+              f"({n} frames)")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--model", type=Path, default=Path("out/robot_model.npz"))
     ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--support", action="store_true",
+                    help="also compare the live foot loads with the planned support (slow)")
     args = ap.parse_args()
     model = _model(args.model)
     print(f"model: {model.n_components} components, {model.n_joints} joints, "
@@ -141,7 +226,12 @@ def main() -> None:
     print("(1) one frame, against the 8 ms cycle")
     _frames(model)
     print("(2) live session on emulated servos, real time")
-    _session(model, args.seconds)
+    for how in ("plain", "stabilizer", "plain", "view"):
+        print(f"    load average {os.getloadavg()[0]:.1f}")
+        _session(model, args.seconds, how)
+    if args.support:
+        print("(3) live foot loads against the planned support of balanced walks")
+        _support()
 
 
 if __name__ == "__main__":

@@ -134,6 +134,16 @@ class Stabilizer:
         self._lower, self._upper = robot.position_limits()
         self.reference = (0.0, 0.0)
 
+    @property
+    def leg_weights(self) -> tuple[FloatArray, FloatArray]:
+        """The signed joint weights of the pitch and the roll correction per leg.
+
+        Returns:
+            ``(pitch, roll)``, each shape (2, J) (left leg, right leg; robot joint order):
+            :meth:`correction` is ``share @ (pitch * d_pitch + roll * d_roll)``, clipped.
+        """
+        return self._pitch.copy(), self._roll.copy()
+
     def correction(self, imu: ImuLike, foot_load: FloatArray) -> FloatArray:
         """The joint corrections [rad], shape (J,), for one reading."""
         g = self.gains

@@ -277,7 +277,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                    "start button")
     p.add_argument("--autostart", action="store_true",
                    help="with --web: start at once instead of waiting for the start button")
-    p.add_argument("--view-hz", type=float, default=4.0, metavar="HZ",
+    p.add_argument("--view-hz", type=float, default=2.0, metavar="HZ",
                    help="with --web: frames per second of the robot's view, rendered in "
                    "another process while the page is open (0: no view) "
                    "(default: %(default)s)")

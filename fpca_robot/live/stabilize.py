@@ -13,9 +13,14 @@ shares come from the streamed motion's own support per gait phase
 (:meth:`fpca_robot.live.synth.LiveSynth.shares`, :mod:`fpca_robot.live.support`), where
 ``play`` takes them from its trajectory's planned support.
 
-The per-cycle path works on the streamed columns only (no full-robot copy), so it costs
-tens of microseconds; its work is counted in the session's ``compute_us_*`` (the loop's
-work per cycle: synthesis, limits, stabilizer) through :meth:`LiveSynth.add_compute`.
+The per-cycle path is the stabilizer's own law on the streamed columns only: the tilt
+from the reading (:func:`~fpca_robot.balance.stabilizer.tilt_from_quat`), the PD terms
+from the ``[stabilizer]`` gains, and one product of the four load-weighted terms with the
+stabilizer's :attr:`~fpca_robot.balance.stabilizer.Stabilizer.leg_weights`, clipped to
+``max_correction_rad`` and the joint limits: the numbers of
+:meth:`Stabilizer.correction` (a test holds them equal) in a few numpy calls. Its work
+is counted in the session's ``compute_us_*`` (the loop's work per cycle: synthesis,
+limits, stabilizer) through :meth:`LiveSynth.add_compute`.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.balance import Stabilizer, stabilizer_gains
-from fpca_robot.balance.streaming import BusImu
+from fpca_robot.balance.stabilizer import tilt_from_quat
+from fpca_robot.balance.streaming import quat_from_rpy
 from fpca_robot.errors import ConfigError
 from fpca_robot.live.synth import LiveSynth
 from fpca_robot.robot.config import RobotConfig
@@ -67,6 +73,10 @@ class LiveStabilizer:
         self._cols = np.array([robot.index(n) for n in names], dtype=np.int64)
         lo, hi = robot.position_limits()
         self._lo, self._hi = lo[self._cols], hi[self._cols]
+        pitch, roll = self.stabilizer.leg_weights
+        # rows: left pitch, left roll, right pitch, right roll (streamed columns)
+        self._weights = np.stack([pitch[0], roll[0], pitch[1], roll[1]])[:, self._cols]
+        self._terms = np.zeros(4)
         self.last_correction: FloatArray = np.zeros(len(self._cols))
         self.cycles = self.fresh = 0
         self.max_correction_rad = 0.0
@@ -79,9 +89,7 @@ class LiveStabilizer:
         g = np.asarray(goal, dtype=np.float64)
         if imu is not None:
             self.fresh += 1
-            corr = self.stabilizer.correction(BusImu.from_sample(imu),
-                                              self.synth.shares(t))[self._cols]
-            out = np.clip(g + corr, self._lo, self._hi)
+            out = np.clip(g + self.correction(imu, self.synth.shares(t)), self._lo, self._hi)
             self.last_correction = out - g
             self.max_correction_rad = max(self.max_correction_rad,
                                           float(np.abs(self.last_correction).max()))
@@ -90,6 +98,31 @@ class LiveStabilizer:
         if t is not None:
             self.synth.add_compute(time.thread_time() - c0, time.perf_counter() - w0)
         return np.asarray(out, dtype=np.float64)
+
+    def correction(self, imu: ImuSample, shares: FloatArray) -> FloatArray:
+        """The stabilizer's correction of the streamed columns [rad], shape (C,).
+
+        Args:
+            imu: the reading (gyro [rad/s], roll, pitch, yaw [rad]).
+            shares: each foot's share of the load (left, right), summing to 1.
+        """
+        g = self.stabilizer.gains
+        ref_pitch, ref_roll = self.stabilizer.reference
+        pitch, roll = tilt_from_quat(quat_from_rpy(imu.rpy_rad))
+        gyro = imu.gyro_rad_s
+        d_pitch = g.pitch_kp * (pitch - ref_pitch) + g.pitch_kd * float(gyro[1])
+        d_roll = g.roll_kp * (roll - ref_roll) + g.roll_kd * float(gyro[0])
+        left, right = max(float(shares[0]), 0.0), max(float(shares[1]), 0.0)
+        total = left + right
+        if total > 1e-6:
+            left, right = left / total, right / total
+        else:
+            left = right = 0.5
+        terms = self._terms
+        terms[0], terms[1] = left * d_pitch, left * d_roll
+        terms[2], terms[3] = right * d_pitch, right * d_roll
+        m = g.max_correction_rad
+        return np.asarray(np.clip(terms @ self._weights, -m, m), dtype=np.float64)
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready figures of the run so far.

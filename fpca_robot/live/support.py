@@ -131,13 +131,14 @@ class SupportBlend:
         self._a0 = np.asarray(alpha, dtype=np.float64).copy()
         self._a1 = self._a0
         self._span2 = 0.0
+        self._left = (self._from[:, 0].tolist(), self._to[:, 0].tolist())  # for shares()
 
     def progress(self, alpha: FloatArray) -> float:
         """How far ``alpha`` has moved from the blend's start toward its target, in [0, 1]."""
         if self._span2 <= 0.0:
             return 1.0
-        return float(np.clip(np.dot(alpha - self._a0, self._a1 - self._a0) / self._span2,
-                             0.0, 1.0))
+        s = float(np.dot(alpha - self._a0, self._a1 - self._a0)) / self._span2
+        return min(max(s, 0.0), 1.0)
 
     def current(self, alpha: FloatArray) -> FloatArray:
         """The mixed table at coefficients ``alpha``, shape (P, 2)."""
@@ -153,16 +154,19 @@ class SupportBlend:
         self._a0 = np.asarray(alpha_now, dtype=np.float64).copy()
         self._a1 = np.asarray(alpha_target, dtype=np.float64).copy()
         self._span2 = float(np.dot(self._a1 - self._a0, self._a1 - self._a0))
+        self._left = (self._from[:, 0].tolist(), self._to[:, 0].tolist())
 
     def shares(self, alpha: FloatArray, phase: float) -> FloatArray:
-        """Load shares (left, right) at ``phase`` in [0, 1) (periodic linear), shape (2,)."""
-        n = self._from.shape[0]
+        """Load shares (left, right) at ``phase`` in [0, 1) (periodic linear), shape (2,).
+
+        The per-cycle lookup: Python floats on the left share (the rows sum to 1).
+        """
+        a, b = self._left
+        n = len(a)
         x = (phase % 1.0) * n
         k = int(x) % n
         w = x - int(x)
-        rows = [k, (k + 1) % n]
-        a, b = self._from[rows], self._to[rows]
+        k1 = (k + 1) % n
         s = self.progress(alpha)
-        mixed = a + s * (b - a)
-        out: FloatArray = (1.0 - w) * mixed[0] + w * mixed[1]
-        return out
+        left = (1.0 - w) * (a[k] + s * (b[k] - a[k])) + w * (a[k1] + s * (b[k1] - a[k1]))
+        return np.array([left, 1.0 - left])

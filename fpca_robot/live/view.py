@@ -46,7 +46,7 @@ def _serve(conn: Connection, scene: str, joint_names: list[str], width: int,
            height: int) -> None:  # pragma: no cover - runs in the child process
     """The child: compile the scene, then render each pose received until ``None``.
 
-    It draws at a low CPU priority (nice 10) with one software-GL thread, so that on a
+    It draws at the lowest CPU priority (nice 19) with one software-GL thread, so that on a
     machine with few cores the control loop's process is served first.
     """
     import io
@@ -68,7 +68,7 @@ def _serve(conn: Connection, scene: str, joint_names: list[str], width: int,
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
     try:  # started at the normal priority (seconds of imports); drawn at a low one
-        os.nice(10)
+        os.nice(19)
     except OSError:
         pass
     conn.send(("ready", model.nq))
@@ -136,7 +136,7 @@ class RobotView:
     """
 
     def __init__(self, scene: str | Path, joint_names: list[str] | tuple[str, ...],
-                 pose: Callable[[], Pose | None], *, hz: float = 4.0, width: int = 320,
+                 pose: Callable[[], Pose | None], *, hz: float = 2.0, width: int = 320,
                  height: int = 240, idle_s: float = 3.0) -> None:
         if not hz > 0:
             raise ConfigError(f"view rate {hz!r} frames/s must be positive")

@@ -169,3 +169,20 @@ def test_cli_live_stabilizer_on_the_mock_bus(tmp_path: Path) -> None:
     assert data["stabilizer"]["fresh_imu_cycles"] >= 2 * RATE
     assert data["stabilizer"]["foot_load"].startswith("phase support")
     assert data["commands"][0]["refused"] is False
+
+
+def test_the_live_correction_is_the_stabilizers() -> None:
+    from fpca_robot.balance.streaming import BusImu
+
+    synth = _synth(None)
+    stab = LiveStabilizer(ROBOT, synth)
+    cols = [ROBOT.index(n) for n in MODEL.joint_names]
+    rng = np.random.default_rng(3)
+    for k in range(50):
+        imu = ImuSample(rng.normal(0.0, 0.5, 3), np.array([0.0, 0.0, 9.8]),
+                        rng.normal(0.0, 0.1 if k % 2 else 0.5, 3), 0.0)
+        share = rng.uniform(0.0, 1.0)
+        shares = np.array([share, 1.0 - share])
+        ours = stab.correction(imu, shares)
+        theirs = stab.stabilizer.correction(BusImu.from_sample(imu), shares)[cols]
+        assert np.allclose(ours, theirs, atol=1e-12)

@@ -191,3 +191,41 @@ def test_the_start_button_starts_the_loop_and_the_view_follows_the_robot() -> No
         thread.join(timeout=5)
         browser.quit()
         page.close()
+
+
+def test_cli_live_web_waits_for_start(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import socket
+
+    from fpca_robot.cli import main
+    from fpca_robot.model.robot_file import save_robot_model
+
+    model_path = tmp_path / "robot_model.npz"
+    save_robot_model(MODEL, model_path)
+    with socket.socket() as sock:  # a free port on the loopback
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    stats = tmp_path / "stats.json"
+    result: list[int] = []
+    argv = ["live", str(model_path), "--robot", "op3", "--mock", "--clock", "emulated",
+            "--duration", "1", "--no-stdin", "--web", "--web-port", str(port),
+            "--view-hz", "0", "--stats-json", str(stats)]
+    thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}/"
+    state = _wait(lambda: _get_json(url + "state"), 60)
+    assert state and not state["started"] and not state["running"]
+    time.sleep(0.5)
+    assert not stats.exists() and thread.is_alive()  # waiting: the walk has not begun
+    req = urllib.request.Request(url + "start", data=b"", method="POST")
+    assert json.loads(urllib.request.urlopen(req, timeout=10).read())["ok"]
+    thread.join(timeout=120)
+    assert result == [0]
+    data = json.loads(stats.read_text())
+    assert data["stopped_reason"] == "duration" and data["cycles"] >= 125
+
+
+def _get_json(url: str):  # type: ignore[no-untyped-def]
+    try:
+        return json.loads(urllib.request.urlopen(url, timeout=5).read())
+    except OSError:
+        return None
