@@ -5,6 +5,8 @@ command takes effect; keys:
 
 - ``coef=a1,a2,...``: raw coefficients (as ``synth --coef``; missing ones are 0);
 - ``clip=NAME``: a training clip's coefficients;
+- ``cadence=F``: the gait's pace, a factor on the phase rate in
+  [:data:`CADENCE_MIN`, :data:`CADENCE_MAX`] (1: the model's cycle);
 - ``stop``: stop safely (ramp to a hold).
 
 Blank lines and ``#`` comments are ignored. From standard input ``T_S`` may be left out
@@ -20,7 +22,14 @@ from pathlib import Path
 
 from fpca_robot.errors import FpcaRobotError
 
-__all__ = ["Command", "CommandError", "parse_command", "read_commands"]
+__all__ = ["CADENCE_MAX", "CADENCE_MIN", "Command", "CommandError", "parse_command",
+           "read_commands"]
+
+CADENCE_MIN = 0.7
+"""Slowest cadence: 0.7 x the model's phase rate."""
+CADENCE_MAX = 1.4
+"""Fastest cadence: 1.4 x the model's phase rate (two cadences are at most 2x apart, which
+bounds the joint speed through a cadence blend: see :mod:`fpca_robot.live.synth`)."""
 
 
 class CommandError(FpcaRobotError, ValueError):
@@ -33,10 +42,11 @@ class Command:
 
     Attributes:
         t_s: when it applies [s] since the walk began (``None``: at once).
-        kind: ``"coef"``, ``"clip"`` or ``"stop"``.
+        kind: ``"coef"``, ``"clip"``, ``"cadence"`` or ``"stop"``.
         coef: the raw coefficients (``"coef"``), else empty.
         clip: the clip name (``"clip"``), else ``""``.
         text: the line as given.
+        cadence: the phase-rate factor (``"cadence"``), else 1.
     """
 
     t_s: float | None
@@ -44,6 +54,7 @@ class Command:
     coef: tuple[float, ...] = ()
     clip: str = ""
     text: str = ""
+    cadence: float = 1.0
 
 
 def _number(token: str, what: str, where: str) -> float:
@@ -81,7 +92,8 @@ def parse_command(line: str, where: str = "command", *,
         tokens = tokens[1:]
     elif not time_optional:
         raise CommandError(f"{where}: {line.strip()!r} does not start with a time; expected "
-                           "'T_S coef=a1,a2,...', 'T_S clip=NAME' or 'T_S stop'")
+                           "'T_S coef=a1,a2,...', 'T_S clip=NAME', 'T_S cadence=F' or "
+                           "'T_S stop'")
     actions: list[Command] = []
     for tok in tokens:
         key, eq, value = tok.partition("=")
@@ -96,12 +108,18 @@ def parse_command(line: str, where: str = "command", *,
             actions.append(Command(t_s, "coef", coef=coef, text=text))
         elif key == "clip" and eq and value:
             actions.append(Command(t_s, "clip", clip=value, text=text))
+        elif key == "cadence" and eq:
+            pace = _number(value, "cadence", where)
+            if not CADENCE_MIN <= pace <= CADENCE_MAX:
+                raise CommandError(f"{where}: cadence {value} is outside [{CADENCE_MIN}, "
+                                   f"{CADENCE_MAX}] (a factor on the model's phase rate)")
+            actions.append(Command(t_s, "cadence", text=text, cadence=pace))
         else:
             raise CommandError(f"{where}: {tok!r} is not a command; expected coef=a1,a2,..., "
-                               "clip=NAME or stop")
+                               "clip=NAME, cadence=F or stop")
     if len(actions) != 1:
         raise CommandError(f"{where}: {len(actions)} actions in {text!r}; expected exactly one "
-                           "of coef=..., clip=NAME, stop")
+                           "of coef=..., clip=NAME, cadence=F, stop")
     return actions[0]
 
 

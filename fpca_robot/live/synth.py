@@ -22,6 +22,18 @@ each target's foot-load table is computed when it is prepared, and :meth:`LiveSy
 gives the balance stabilizer each foot's share at the present phase, mixed through blends
 (:class:`~fpca_robot.live.support.SupportBlend`).
 
+**Cadence.** ``cadence=F`` scales the phase rate: the phase is the integral of
+``F(t) / cycle_s`` (trapezoid per cycle, so it runs on continuously), ``F`` blended by the
+same quintic ramp as the coefficients, started with them: a cadence command re-solves the
+limit QP for the last requested coefficients at the new pace (the velocity limits bind at
+``cycle_s / F``), and both ramps run together. From rest both follow one minimum-jerk
+``s(t)``; each joint's speed ``F(t) |dq/dphase(alpha(t))| / cycle_s`` then stays within
+``(1 + r)^2 / (4 r)`` of the margin-limited speed (``r`` the ratio of the two cadences,
+at most 2 in [0.7, 1.4]: 1.125, so 90 % of the limit with the default 0.8 margin), the rest
+being headroom for the blend's own rate. A blend lasts ``blend_cycles`` of the shortest
+gait cycle it spans (``cycle_s / max(F_now, F_target)``), so a change is reached within
+one gait cycle at any pace.
+
 The compute figures are per cycle: ``compute_us_*`` the control thread's CPU time
 (``time.thread_time``: the loop's own work, not the time other processes held the core),
 ``compute_wall_us_*`` the wall time including any preemption.
@@ -98,6 +110,7 @@ class Prepared:
         solve_us: time of the limit QP [us].
         received_s: ``time.monotonic()`` when the command was received.
         support: the target's foot-load table, shape (P, 2), when the synth has a support.
+        cadence: the pace the coefficients were made feasible for.
     """
 
     command: Command
@@ -108,6 +121,7 @@ class Prepared:
     solve_us: float
     received_s: float = 0.0
     support: FloatArray | None = None
+    cadence: float = 1.0
 
 
 class LiveSynth:
@@ -149,6 +163,7 @@ class LiveSynth:
             raise SynthesisError(f"blend {blend_cycles!r} cycles must be in (0, 1]")
         if not 0.0 < velocity_margin <= 1.0:
             raise SynthesisError(f"velocity margin {velocity_margin!r} must be in (0, 1]")
+        self.blend_cycles = float(blend_cycles)
         self.blend_s = blend_cycles * self.cycle_s
         self.q_min = np.asarray(q_min, dtype=np.float64).reshape(-1)
         self.q_max = np.asarray(q_max, dtype=np.float64).reshape(-1)
@@ -156,8 +171,14 @@ class LiveSynth:
         self.velocity_margin = float(velocity_margin)
         self.n_check = int(n_check)
         self.correction, self.on_stop = correction, on_stop
-        start = self.feasible(np.zeros(model.n_components) if initial is None else initial)
+        first = np.zeros(model.n_components) if initial is None else \
+            np.asarray(initial, dtype=np.float64)
+        start = self.feasible(first)
         self.blend = Blend(start[0])
+        self.pace = Blend([1.0])
+        # the state after every command prepared so far (commands apply in that order)
+        self._plan_requested, self._plan_cadence = model.full_alpha(first), 1.0
+        self._cycles, self._u_at, self._pace_at = 0.0, 0.0, 1.0
         self.support = support
         self.loads = None if support is None else \
             SupportBlend(support.table(model, start[0]), start[0])
@@ -178,15 +199,15 @@ class LiveSynth:
 
     # -- targets ----------------------------------------------------------------------
 
-    def feasible(self, requested: ArrayLike) -> tuple[FloatArray, bool]:
-        """The nearest coefficients inside the limits, and whether the request moved.
+    def feasible(self, requested: ArrayLike, cadence: float = 1.0) -> tuple[FloatArray, bool]:
+        """The nearest coefficients inside the limits at ``cadence``, and whether they moved.
 
         Raises:
             SynthesisError: bad coefficients; InfeasibleMotionError: none fit the limits.
         """
         from fpca_robot.model.limits_qp import respect_limits
 
-        alpha, report = respect_limits(self.model, requested, self.cycle_s, self.q_min,
+        alpha, report = respect_limits(self.model, requested, self.cycle_s / cadence, self.q_min,
                                        self.q_max, self.qdot_max * self.velocity_margin,
                                        n_check=self.n_check)
         return alpha, report.changed
@@ -203,7 +224,10 @@ class LiveSynth:
         if cmd.kind == "stop":
             return Prepared(cmd, source, empty, empty, False, 0.0, received)
         model = self.model
-        if cmd.kind == "clip":
+        cadence = self._plan_cadence
+        if cmd.kind == "cadence":
+            requested, cadence = self._plan_requested.copy(), float(cmd.cadence)
+        elif cmd.kind == "clip":
             if cmd.clip not in model.clip_names:
                 raise CommandError(f"clip {cmd.clip!r} is not one of the model's clips "
                                    f"({', '.join(model.clip_names)})")
@@ -215,12 +239,14 @@ class LiveSynth:
                 raise CommandError(f"{cmd.text!r}: {exc}") from None
         t0 = time.perf_counter()
         try:
-            alpha, changed = self.feasible(requested)
+            alpha, changed = self.feasible(requested, cadence)
         except SynthesisError as exc:
             raise CommandError(f"{cmd.text!r}: {exc}") from None
+        solve_us = (time.perf_counter() - t0) * 1e6
+        self._plan_requested, self._plan_cadence = requested, cadence
         table = None if self.support is None else self.support.table(model, alpha)
-        return Prepared(cmd, source, requested, alpha, changed,
-                        (time.perf_counter() - t0) * 1e6, received, table)
+        return Prepared(cmd, source, requested, alpha, changed, solve_us, received, table,
+                        cadence)
 
     def schedule(self, prepared: Prepared) -> None:
         """Queue a prepared command (thread-safe; applied at its time or at once)."""
@@ -250,18 +276,30 @@ class LiveSynth:
             return
         if self.loads is not None and p.support is not None:
             self.loads.start(self.blend.alpha(u), p.alpha, p.support)
-        self.blend.start(u, p.alpha, self.blend_s)
+        pace = p.cadence if cmd.kind == "cadence" else float(self.pace.target[0])
+        fastest = max(float(self.pace.alpha(u)[0]), pace)
+        duration = self.blend_cycles * self.cycle_s / fastest
+        self.blend.start(u, p.alpha, duration)
+        if cmd.kind == "cadence":
+            self.pace.start(u, [pace], duration)
         entry.update(coef=[float(v) for v in p.requested],
                      coef_applied=[float(v) for v in p.alpha], limited=p.changed,
                      reached_t_s=self.blend.end_s, clip=cmd.clip or None,
-                     solve_us=p.solve_us)
+                     solve_us=p.solve_us, cadence=pace)
         self.records.append(entry)
 
     # -- the per-cycle goal -----------------------------------------------------------
 
     def phase(self, u: float) -> float:
-        """Gait phase in [0, 1) at walk time ``u`` [s]."""
-        return (u / self.cycle_s) % 1.0
+        """Gait phase in [0, 1) at walk time ``u`` [s] (on from the last goal's, by the pace).
+
+        Without cadence changes it is ``u / cycle_s`` modulo 1.
+        """
+        return self._advance(u) % 1.0
+
+    def _advance(self, u: float) -> float:
+        pace = float(self.pace.alpha(u)[0])
+        return self._cycles + 0.5 * (pace + self._pace_at) * (u - self._u_at) / self.cycle_s
 
     def first_goal(self) -> FloatArray:
         """The goal at walk time 0 with the initial coefficients (no side effects)."""
@@ -282,7 +320,10 @@ class LiveSynth:
         while self.pending and (self.pending[0].command.t_s is None
                                 or self.pending[0].command.t_s <= u + 1e-9):
             self._apply(self.pending.pop(0), u)
-        phase = self.phase(u)
+        cycles = self._advance(u)
+        self._cycles, self._u_at = cycles, u
+        self._pace_at = float(self.pace.alpha(u)[0])
+        phase = cycles % 1.0
         q = self.evaluator.frame(self.blend.alpha(u), phase)
         if self.correction is not None:
             q = np.asarray(self.correction(u, q), dtype=np.float64)
@@ -325,6 +366,7 @@ class LiveSynth:
                 "compute_us_max": float(c.max()) if c.size else 0.0,
                 "compute_wall_us_p50": pct(w, 50), "compute_wall_us_p99": pct(w, 99),
                 "cycle_s": self.cycle_s, "blend_s": self.blend_s,
+                "cadence": float(self.pace.target[0]),
                 "velocity_margin": self.velocity_margin,
                 "goals_outside_limits": self.outside_limits,
                 "min_limit_margin_rad": float(self.min_margin_rad)

@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import threading
@@ -238,7 +239,7 @@ class ControlPage:
             if cmd is None:
                 raise CommandError("web: an empty command")
             if cmd.t_s is not None:
-                cmd = type(cmd)(None, cmd.kind, cmd.coef, cmd.clip, cmd.text)
+                cmd = dataclasses.replace(cmd, t_s=None)
             self.synth.schedule(self.synth.prepare(cmd, "web"))
         except CommandError as exc:
             self.synth.refuse(None, text.strip(), str(exc), "web")
