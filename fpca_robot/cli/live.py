@@ -3,7 +3,9 @@
 Each control cycle's goal is the model's synthesis at the gait phase from the current
 coefficients (:mod:`fpca_robot.live`); commands from ``--commands FILE`` and from standard
 input (``T_S coef=a1,a2,...``, ``T_S clip=NAME``, ``T_S stop``) set new targets, each
-made feasible by the limit QP and reached by a quintic blend within one gait cycle.
+made feasible by the limit QP and reached by a quintic blend within one gait cycle;
+``T_S cadence=F`` changes the pace. ``--stabilizer`` runs the balance stabilizer as
+``play --stabilizer`` does; ``--web`` serves the control page.
 """
 
 from __future__ import annotations
@@ -30,10 +32,16 @@ examples:
 Commands, one a line (from --commands FILE, and typed on standard input):
   2.5 coef=0.1,-0.05     at walk time 2.5 s, blend to these coefficients
   6 clip=walk_001        blend to a training clip's coefficients
+  9 cadence=1.2          walk 1.2 x faster (0.7 to 1.4; blended, inside the limits)
   20 stop                ramp to a hold and stop
 On standard input the time may be left out (the command applies at once). Walk time
 starts when the safe start (a minimum-jerk move from the present pose) ends. A bad
 command is refused with a line on standard error and the robot goes on.
+
+--web serves the control page and waits for its start button (--autostart: at once);
+its stop button ramps to a hold and ends the session. The page shows the robot: the
+twin's MuJoCo render with --twin, else the commanded pose, drawn in a child process
+(--view-hz frames a second while the page is open).
 
 --stabilizer reads the IMU of the sub-controller (OpenCR, ID 200) over the bus every
 cycle and corrects the stance leg's goals, as play --stabilizer does; each foot's load

@@ -3,11 +3,13 @@
 :class:`ControlPage` serves (standard library ``http.server``, on the loopback by default):
 
 - ``GET /``: the page: a start and a stop button, one slider per coefficient over
-  +-3 sqrt(lambda_i), a button per training clip, the view of the robot, and the loop's
-  phase, coefficients, rate and limit margin refreshed from ``/state`` four times a second;
+  +-3 sqrt(lambda_i), a cadence slider (``cadence=F``), a button per training clip, the
+  view of the robot, and the loop's phase, coefficients, cadence, rate and limit margin
+  refreshed from ``/state`` four times a second;
 - ``GET /state``: JSON (``started``, ``running`` (the loop has made a goal), ``u_s``,
-  ``phase``, ``alpha``, ``target``, ``rate_hz``, ``min_margin_rad``, ``margin_rad`` (the
-  last goal's), ``commands`` applied, ``stopped``, ``view_frames``, ``view_error``);
+  ``phase``, ``cadence``, ``alpha``, ``target``, ``rate_hz``, ``min_margin_rad``,
+  ``margin_rad`` (the last goal's), ``commands`` applied, ``stopped``, ``view_frames``,
+  ``view_error``);
 - ``GET /view.jpg``: the latest picture of the robot (:class:`~fpca_robot.live.view.RobotView`:
   the twin's MuJoCo render, or the commanded pose drawn kinematically); 503 before the
   first frame or without a view, with the reason;
@@ -31,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from fpca_robot.live.commands import CommandError, parse_command
+from fpca_robot.live.commands import CADENCE_MAX, CADENCE_MIN, CommandError, parse_command
 from fpca_robot.live.synth import LiveSynth
 from fpca_robot.live.view import RobotView
 
@@ -47,6 +49,8 @@ input[type=range]{{width:30em}} #state{{font-family:monospace;white-space:pre}}<
 <button id="stop" onclick="send('stop')">stop</button></div>
 <div style="display:flex;gap:2em"><div>
 {sliders}
+<div class="row">cadence <input type="range" id="cadence" min="{cmin}" max="{cmax}"
+ step="0.05" value="1" style="width:15em"> <span id="vc">1</span></div>
 <div class="row">{clips}</div>
 <div id="state">waiting for start...</div></div>
 <div><img id="view" alt="the robot" width="320" height="240"><div id="viewinfo"></div></div>
@@ -62,6 +66,9 @@ function coefs() {{
   for (let i = 0; i < n; i++) a.push(document.getElementById('a' + i).value);
   send('coef=' + a.join(','));
 }}
+const cad = document.getElementById('cadence');
+cad.addEventListener('input', () => {{ document.getElementById('vc').textContent = cad.value; }});
+cad.addEventListener('change', () => send('cadence=' + cad.value));
 for (let i = 0; i < n; i++) {{
   const s = document.getElementById('a' + i);
   s.addEventListener('input', () => {{ document.getElementById('v' + i).textContent = s.value; }});
@@ -93,6 +100,7 @@ function poll() {{
     document.getElementById('state').textContent =
       'walk time ' + s.u_s.toFixed(2) + ' s, phase ' + s.phase.toFixed(3) +
       '\\ncoefficients ' + s.alpha.map(x => x.toFixed(3)).join(', ') +
+      '\\ncadence ' + s.cadence.toFixed(2) +
       '\\nrate ' + s.rate_hz.toFixed(1) + ' Hz, limit margin ' + s.margin_rad.toFixed(3) +
       ' rad (least ' + s.min_margin_rad.toFixed(3) + ')' + (s.stopped ? '\\nstopped' : '');
   }}).catch(() => {{}});
@@ -211,7 +219,8 @@ class ControlPage:
                            f'value="{a:.6g}"> <span id="v{i}">{a:.4g}</span></div>')
         clips = " ".join(f'<button class="clip" onclick="send(\'clip={html.escape(c)}\')">'
                          f"{html.escape(c)}</button>" for c in m.clip_names)
-        return _PAGE.format(sliders="\n".join(sliders), clips=clips, n=m.n_components)
+        return _PAGE.format(sliders="\n".join(sliders), clips=clips, n=m.n_components,
+                            cmin=CADENCE_MIN, cmax=CADENCE_MAX)
 
     def state(self) -> dict[str, Any]:
         """The loop's state for the page (JSON-ready)."""
@@ -224,7 +233,8 @@ class ControlPage:
         return {"started": self.started.is_set(), "running": s.last_goal is not None,
                 "view_frames": view.frames if view is not None else 0,
                 "view_error": (view.error if view is not None else "no view of the robot"),
-                "u_s": u, "phase": s.last_phase, "alpha": s.blend.alpha(u).tolist(),
+                "u_s": u, "phase": s.last_phase, "cadence": float(s.pace.alpha(u)[0]),
+                "alpha": s.blend.alpha(u).tolist(),
                 "target": s.blend.target.tolist(), "rate_hz": rate,
                 "margin_rad": s.last_margin_rad,
                 "min_margin_rad": float(s.min_margin_rad)

@@ -44,7 +44,7 @@ def test_page_serves_state_and_refuses_bad_commands() -> None:
     try:
         assert page.url.startswith("http://127.0.0.1:")
         body = urllib.request.urlopen(page.url, timeout=10).read().decode()
-        assert body.count('type="range"') == MODEL.n_components
+        assert body.count('type="range"') == MODEL.n_components + 1  # and the cadence
         assert all(name in body for name in MODEL.clip_names)
         req = urllib.request.Request(page.url + "command", data=b"coef=1,2,3", method="POST")
         with pytest.raises(urllib.error.HTTPError) as err:
