@@ -112,20 +112,28 @@ def _synth(args: argparse.Namespace, robot: Any, model: Any) -> Any:
                      else None)
 
 
-def _page(args: argparse.Namespace, robot: Any, synth: Any, twin: Any) -> Any:
-    """The control page, with the view of the robot where the robot has a scene."""
-    from fpca_robot.live.view import RobotView, commanded_pose, twin_pose
+def _page(args: argparse.Namespace, robot: Any, synth: Any, twins: list[Any]) -> Any:
+    """The control page, with the view of the robot where the robot has a scene.
+
+    The view shows the commanded pose until a twin is put in ``twins`` (the twin is made
+    after the start: its physics runs from then on), then the twin.
+    """
+    from fpca_robot.live.view import Pose, RobotView, commanded_pose, twin_pose
     from fpca_robot.live.web import ControlPage
 
     view = None
     if args.view_hz > 0 and robot.scene_path is not None:
-        pose = twin_pose(twin) if twin is not None else commanded_pose(synth, robot)
+        commanded = commanded_pose(synth, robot)
+
+        def pose() -> Pose | None:
+            return twin_pose(twins[0])() if twins else commanded()
+
         view = RobotView(robot.scene_path, robot.joint_names, pose, hz=args.view_hz).start()
     elif args.view_hz > 0:
         _say(f"no view of the robot: robot config {robot.source or args.robot} names no scene")
     page = ControlPage(synth, args.host, args.web_port, view=view).start()
     _say(f"control page at {page.url} (view: "
-         f"{'the twin' if twin is not None else 'the commanded pose'} at {args.view_hz:g} Hz)"
+         f"{'the twin' if args.twin else 'the commanded pose'} at {args.view_hz:g} Hz)"
          if view is not None else f"control page at {page.url}")
     return page
 
@@ -167,20 +175,11 @@ def run_live_command(args: argparse.Namespace) -> int:
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, on_stop="hold",
                           return_delay_us=int(robot.bus.return_delay_us))
-    twin = None
-    if args.port:
-        port: Any = args.port
-        timing: dict[str, Any] = {}
-    else:
-        vbus, twin = _servos(robot, emulated, bool(args.twin), imu=bool(args.stabilizer))
-        port = EmulatedPortHandler(vbus, "twin" if twin else "mock")
-        timing = {"clock": vbus.now, "sleep": vbus.advance} if emulated else {}
     stab = LiveStabilizer(robot, synth) if args.stabilizer else None
-    if not args.no_stdin:
-        read_stream(synth, sys.stdin, "stdin", _say)
     page = None
+    twins: list[Any] = []
     if args.web:
-        page = _page(args, robot, synth, twin)
+        page = _page(args, robot, synth, twins)
         if not args.autostart:
             _say(f"waiting for start on the control page ({page.url}); Ctrl-C quits")
             try:
@@ -189,6 +188,22 @@ def run_live_command(args: argparse.Namespace) -> int:
                 page.close()
                 _say("interrupted before start; the servos were not touched")
                 return 130
+    twin = None
+    if args.port:
+        port: Any = args.port
+        timing: dict[str, Any] = {}
+    else:
+        try:
+            vbus, twin = _servos(robot, emulated, bool(args.twin), imu=bool(args.stabilizer))
+        except BaseException:
+            if page is not None:
+                page.close()
+            raise
+        port = EmulatedPortHandler(vbus, "twin" if twin else "mock")
+        timing = {"clock": vbus.now, "sleep": vbus.advance} if emulated else {}
+        twins.extend([twin] if twin is not None else [])
+    if not args.no_stdin:
+        read_stream(synth, sys.stdin, "stdin", _say)
     where = args.port or ("the servo twin" if twin else "the emulator")
     with warnings_as_lines("live"):
         if twin is not None:
