@@ -9,24 +9,31 @@ lays each frame on the floor with the torso upright (the lowest sole on the floo
 :func:`sim.kinematics.floor_fit_root`), and reads each foot's height above the floor (the
 lowest corner of its sole boxes):
 
-- a foot within ``height_on`` of the floor is down, one above ``height_off`` is in the air,
-  linearly in between (so the weights move with the foot, without steps);
+- a foot within ``height_on`` (12 mm) of the floor is down, one above ``height_off``
+  (25 mm) is in the air, linearly in between (so the weights move with the foot, without
+  steps). The model's frames are servo goals, which carry the compliance feed-forward
+  (a loaded leg's goal is bent beyond its planned pose), so a landing foot reads up to
+  about 15 mm high in them; these thresholds, measured against the planned support of
+  balanced walks, take that in (``benchmarks/bench_live.py --support``: mean difference
+  of the left share 0.03, against 0.11 with 6 / 15 mm);
 - with both feet down the load is shared by where the centre of mass lies between the sole
   centres (its projection on the line from one to the other), as the planned support of
   a quasi-static walk; with one down it carries the whole load.
 
-The table is computed when a target is prepared (off the control loop, a few
-milliseconds); each cycle :class:`SupportBlend` reads it at the gait phase and, while a
-blend runs, mixes the table of the motion it leaves and the target's by the blend's
-progress: an array lookup, microseconds. The derivation needs the robot's kinematics
-only, never a sensor; it assumes level floor and an upright torso (the stabilizer's own
-aim), and a foot that lands early or late is not seen (as with the planned support).
+The table is computed when a target is prepared (off the control loop: one
+forward-kinematics pass per phase, a few milliseconds); each cycle :class:`SupportBlend`
+reads it at the gait phase and, while a blend runs, mixes the table of the motion it
+leaves and the target's by the blend's progress: an array lookup, microseconds. The
+derivation needs the robot's kinematics only, never a sensor; it assumes level floor and
+an upright torso (the stabilizer's own aim), and a foot that lands early or late is not
+seen (as with the planned support).
 
 Units: heights [m]; weights are fractions of the robot's weight (each row sums to 1).
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -58,6 +65,8 @@ class PhaseSupport:
     def __init__(self, robot: RobotConfig, joint_names: Sequence[str], *,
                  n_phases: int = 100, height_on: float = 0.012,
                  height_off: float = 0.025) -> None:
+        import mujoco
+
         from fpca_robot.robot.scene import robot_scene
         from sim.kinematics import FEET
 
@@ -76,7 +85,19 @@ class PhaseSupport:
         self._stand = robot.standing_q().astype(np.float64)
         self.n_phases = int(n_phases)
         self.height_on, self.height_off = float(height_on), float(height_off)
-        self._feet = FEET
+        model = self.scene
+        ids = []
+        for f in FEET:
+            geoms = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in f.geoms]
+            site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f.sole)
+            if site < 0 or not any(g >= 0 for g in geoms):
+                raise ConfigError(f"robot {robot.name}: scene {robot.scene_path} lacks the "
+                                  f"{f.label} foot's sole box or site {f.sole!r}")
+            ids.append(([g for g in geoms if g >= 0], site))
+        self._foot_ids = ids
+        self._root_body = 1 if model.nbody > 1 else 0
+        self._data = mujoco.MjData(model)
+        self._lock = threading.Lock()  # targets are prepared on several threads
         self.phases: FloatArray = np.arange(self.n_phases) / self.n_phases
 
     def heights(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -85,24 +106,38 @@ class PhaseSupport:
         Args:
             q: the model's joint angles [rad], shape (P, J) (the model's joint order).
         """
-        from sim.kinematics import floor_fit_root, replay, trajectory_qpos
+        import mujoco
+
+        from sim.kinematics import trajectory_qpos
+        from sim.model import geom_bottom_z
 
         qm = np.asarray(q, dtype=np.float64)
         full = np.tile(self._stand, (qm.shape[0], 1))
         full[:, self._cols] = qm
-        names = self.robot.joint_names
-        root_pos, root_quat = floor_fit_root(self.scene, full, names)
-        qpos = trajectory_qpos(self.scene, full, names, root_pos, root_quat)
-        rep = replay(self.scene, qpos)
-        bottom = np.stack([np.min(np.stack([rep.sole_corners[g][:, :, 2].min(axis=1)
-                                            for g in f.geoms if g in rep.sole_corners]),
-                                  axis=0) for f in self._feet], axis=1)
+        n = full.shape[0]
+        # One forward-kinematics pass per frame, the pelvis upright above the origin: the
+        # heights are then taken from the lowest sole (the floor fit of
+        # sim.kinematics.floor_fit_root), the horizontal positions do not depend on it.
+        qpos = trajectory_qpos(self.scene, full, self.robot.joint_names,
+                               np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)))
+        m, d = self.scene, self._data
+        bottom = np.zeros((n, 2))
+        centre = np.zeros((2, n, 2))
+        com = np.zeros((n, 2))
+        with self._lock:
+            for k in range(n):
+                d.qpos[:] = qpos[k]
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                for i, (geoms, site) in enumerate(self._foot_ids):
+                    bottom[k, i] = min(geom_bottom_z(m, d, g) for g in geoms)
+                    centre[i, k] = d.site_xpos[site, :2]
+                com[k] = d.subtree_com[self._root_body, :2]
         bottom -= bottom.min(axis=1, keepdims=True)
         down = np.clip((self.height_off - bottom) / (self.height_off - self.height_on),
                        0.0, 1.0)
-        centre = [rep.sites[f.sole][:, :2] for f in self._feet]
         span = centre[0] - centre[1]
-        along = np.einsum("ij,ij->i", rep.com[:, :2] - centre[1], span)
+        along = np.einsum("ij,ij->i", com - centre[1], span)
         left = np.clip(along / np.maximum(np.einsum("ij,ij->i", span, span), 1e-12), 0.0, 1.0)
         dl, dr = down[:, 0], down[:, 1]
         both = dl * dr
