@@ -12,8 +12,9 @@ ways, each against the plain one (same seconds, back to back): plain; with the
 stabilizer (the sub-controller on the bus, its IMU tilted 0.05 rad so every cycle makes
 a correction: the IMU read, the foot loads at the phase, the stance leg's correction,
 all counted in ``compute_us``); and with the control page's view of the robot rendering
-the commanded pose in its child process at 4 Hz while a viewer fetches it (the loop's
-rate, jitter and overruns say whether rendering slows the loop).
+the commanded pose in its child process at 2 Hz (``--view-hz``'s default) while a
+viewer fetches it (the loop's rate, jitter and overruns say whether rendering slows the
+loop).
 (3) With ``--support``: the live foot loads (kinematics of the synthesized cycle,
 :mod:`fpca_robot.live.support`) against the planned support of balanced walks
 (``play --stabilizer``'s): mean and 90th percentile of the difference of the left share
@@ -119,7 +120,7 @@ def _session(model: RobotMotionModel, seconds: float, how: str = "plain") -> dic
     view = None
     if how == "view":
         view = RobotView(robot.scene_path, robot.joint_names, commanded_pose(synth, robot),
-                         hz=4.0).start()
+                         hz=2.0).start()  # live --view-hz's default
         t0 = time.monotonic()
         while view.frames == 0 and not view.error and time.monotonic() - t0 < 90:
             view.jpeg()  # a viewer: the page asks for the picture

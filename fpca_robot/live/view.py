@@ -13,9 +13,11 @@ software) runs in a child process: MuJoCo's renderer holds Python's global lock 
 draws, so a render thread in the control loop's process would delay the loop's cycles by
 a whole frame. The child (spawned, importing only :mod:`sim`) compiles the robot's scene,
 renders each pose it is sent and answers with the JPEG bytes; the parent only sends a
-few numbers and waits in a pipe read, which releases the lock. Frames are rendered only
-while someone is looking (a ``/view.jpg`` request within the last ``idle_s`` seconds), at
-most ``hz`` a second.
+few numbers and waits in a pipe read, which releases the lock. The child runs in a
+session of its own at a low priority (:func:`_lowest_priority`), so its CPU time is not
+taken from the loop's. Frames are rendered only while someone is looking (a
+``/view.jpg`` request within the last ``idle_s`` seconds), at most ``hz`` a second; on
+a contended machine fewer.
 
 Units: angles [rad], rates [1/s].
 """
@@ -46,8 +48,9 @@ def _serve(conn: Connection, scene: str, joint_names: list[str], width: int,
            height: int) -> None:  # pragma: no cover - runs in the child process
     """The child: compile the scene, then render each pose received until ``None``.
 
-    It draws at the lowest CPU priority (nice 19) with one software-GL thread, so that on a
-    machine with few cores the control loop's process is served first.
+    It draws at the lowest CPU priority (:func:`_lowest_priority`) with one software-GL
+    thread, so that on a machine with few cores the control loop's process is served
+    first.
     """
     import io
     import os
@@ -67,10 +70,7 @@ def _serve(conn: Connection, scene: str, joint_names: list[str], width: int,
     except Exception as exc:  # noqa: BLE001 - reported to the parent as text
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
-    try:  # started at the normal priority (seconds of imports); drawn at a low one
-        os.nice(19)
-    except OSError:
-        pass
+    _lowest_priority()
     conn.send(("ready", model.nq))
     with renderer:
         while True:
@@ -94,6 +94,34 @@ def _serve(conn: Connection, scene: str, joint_names: list[str], width: int,
                 conn.send(("jpeg", buf.getvalue()))
             except Exception as exc:  # noqa: BLE001
                 conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _lowest_priority() -> None:  # pragma: no cover - runs in the child process
+    """Draw at the lowest CPU priority, charged to no one else's share.
+
+    Linux shares the CPU between sessions first (autogroups) and by nice value within
+    one: a renderer in the control loop's session would use up that session's share,
+    whatever its nice value (measured: a loop of the emulated servos at 125 Hz lost 1.3 %
+    of its cycles to a nice-19 renderer in its own session on a loaded two-core machine,
+    none to one in a session of its own). So the child starts a session of its own, sets
+    that session's nice value to 10 where the kernel has autogroups (a tenth of another
+    session's share when the CPU is contended), and its own to 19 where it has not.
+    """
+    import os
+
+    try:
+        os.setsid()
+    except OSError:
+        pass
+    try:
+        with open("/proc/self/autogroup", "w", encoding="ascii") as fh:
+            fh.write("10")
+    except OSError:
+        pass
+    try:
+        os.nice(19)
+    except OSError:
+        pass
 
 
 def commanded_pose(synth: Any, robot: Any) -> Callable[[], Pose | None]:
