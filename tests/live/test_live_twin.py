@@ -39,7 +39,9 @@ def test_twin_walks_60s_upright_while_the_coefficients_change(stabilizer: bool) 
     assert all(c["closure_rad"] < 0.01 for c in summary["clips"].values())
     walk = [n for n in model.clip_names if n.startswith("walk")][0]
     slow = [n for n in model.clip_names if n.startswith("shuffle")][0]
-    script = f"12 clip={walk}\n27 clip={slow}\n42 coef=0,0\n"   # walk, brisker, slower, back
+    # walk, brisker (a walk's coefficients, then a quicker pace), slower, back
+    script = (f"12 clip={walk}\n18 cadence=1.1\n27 clip={slow}\n33 cadence=0.8\n"
+              "42 coef=0,0\n50 cadence=1\n")
     idx = [robot.index(n) for n in model.joint_names]
     lo, hi = robot.position_limits()
     synth = LiveSynth(model, lo[idx], hi[idx], robot.velocity_limits()[idx],
@@ -69,9 +71,10 @@ def test_twin_walks_60s_upright_while_the_coefficients_change(stabilizer: bool) 
     assert report["stopped_reason"] == "duration"
     assert report["limit_violations_sent"] == 0 and report["goals_outside_limits"] == 0
     applied = [c for c in report["commands"] if not c["refused"]]
-    assert len(applied) == 3
+    assert len(applied) == 6
     assert all(c["reached_t_s"] - c["t_s"] <= synth.cycle_s for c in applied)
-    assert not np.allclose(applied[0]["coef_applied"], applied[1]["coef_applied"])
+    assert not np.allclose(applied[0]["coef_applied"], applied[2]["coef_applied"])
+    assert [c["cadence"] for c in applied] == [1.0, 1.1, 1.1, 0.8, 0.8, 1.0]
     fig = _twin_figures(twin)
     assert not fig["fell"], f"fell at {fig['fell_at_s']} s"
     assert fig["upright_s"] >= 60.0
