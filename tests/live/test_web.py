@@ -229,3 +229,29 @@ def _get_json(url: str):  # type: ignore[no-untyped-def]
         return json.loads(urllib.request.urlopen(url, timeout=5).read())
     except OSError:
         return None
+
+
+def test_the_view_says_why_there_is_no_picture(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from fpca_robot.live.view import RobotView, commanded_pose
+
+    synth = _synth()
+    view = RobotView(tmp_path / "missing.xml", ROBOT.joint_names,
+                     commanded_pose(synth, ROBOT)).start()
+    page = ControlPage(synth, view=view).start()
+    try:
+        assert _wait(lambda: view.error, 60), "the failed renderer was not reported"
+        assert "no view" in view.error and "missing.xml" in view.error
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(page.url + "view.jpg", timeout=10)
+        assert err.value.code == 503 and "missing.xml" in err.value.read().decode()
+        state = json.loads(urllib.request.urlopen(page.url + "state", timeout=10).read())
+        assert "missing.xml" in state["view_error"]
+    finally:
+        page.close()
+    bare = ControlPage(synth).start()
+    try:
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(bare.url + "view.jpg", timeout=10)
+        assert err.value.code == 503 and b"no view of the robot" in err.value.read()
+    finally:
+        bare.close()
