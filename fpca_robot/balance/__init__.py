@@ -13,9 +13,10 @@ from fpca_robot.balance.config import (
     BalanceConfig,
     StabilizerGains,
     balance_config,
+    fall_tilt_deg,
     stabilizer_gains,
 )
 from fpca_robot.balance.stabilizer import Stabilizer
 
 __all__ = ["BalanceConfig", "Stabilizer", "StabilizerGains", "balance_config",
-           "stabilizer_gains"]
+           "fall_tilt_deg", "stabilizer_gains"]

@@ -173,3 +173,8 @@ def balance_config(robot: RobotConfig) -> BalanceConfig:
 def stabilizer_gains(robot: RobotConfig) -> StabilizerGains:
     """The robot's ``[stabilizer]`` table (defaults where absent)."""
     return _tables(robot)[1]
+
+
+def fall_tilt_deg(robot: RobotConfig) -> float:
+    """The ``[stabilizer]`` table's torso tilt that stops a stream as fallen [deg]."""
+    return float(stabilizer_gains(robot).fall_tilt_deg)

@@ -146,6 +146,7 @@ def _page(args: argparse.Namespace, robot: Any, synth: Any, twins: list[Any]) ->
 
 def run_live_command(args: argparse.Namespace) -> int:
     """Run a live session."""
+    from fpca_robot.balance import fall_tilt_deg
     from fpca_robot.errors import ConfigError
     from fpca_robot.fileio import atomic_write
     from fpca_robot.live.commands import read_commands
@@ -180,7 +181,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     rate = float(args.rate if args.rate is not None else robot.bus.rate_hz)
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, on_stop="hold",
-                          return_delay_us=int(robot.bus.return_delay_us))
+                          return_delay_us=int(robot.bus.return_delay_us),
+                          max_tilt_deg=fall_tilt_deg(robot) if args.stabilizer else None)
     stab = LiveStabilizer(robot, synth) if args.stabilizer else None
     page = None
     twins: list[Any] = []

@@ -91,12 +91,6 @@ def _stabilizer(robot: Any, group: Any, traj: Any, where: str) -> Any:
                          planned_support(robot, traj, where=where))
 
 
-def _fall_tilt_deg(robot: Any) -> float:
-    """The ``[stabilizer]`` table's tilt that stops a stream as fallen [deg]."""
-    from fpca_robot.balance import stabilizer_gains
-
-    return float(stabilizer_gains(robot).fall_tilt_deg)
-
 
 def _mock_port(robot: Any, baud: int, args: argparse.Namespace, imu: bool = False) -> Any:
     """An in-process emulator of the robot's servos, standing, on the real clock.
@@ -140,6 +134,7 @@ def _progress(rate: float) -> tuple[Callable[[int], None], Callable[[], None]]:
 
 def run_play(args: argparse.Namespace) -> int:
     """Stream a trajectory to the robot's servos."""
+    from fpca_robot.balance import fall_tilt_deg
     from fpca_robot.fileio import atomic_write, check_destination
     from hw.bus import DynamixelBus
     from hw.imu import ImuReader
@@ -152,7 +147,7 @@ def run_play(args: argparse.Namespace) -> int:
     baud = int(args.baud if args.baud is not None else robot.bus.baudrate)
     config = StreamConfig(rate_hz=rate, loops=args.loop, on_stop=args.on_stop,
                           return_delay_us=int(robot.bus.return_delay_us),
-                          max_tilt_deg=_fall_tilt_deg(robot) if args.stabilizer else None)
+                          max_tilt_deg=fall_tilt_deg(robot) if args.stabilizer else None)
     if not args.mock and (args.stall or args.thermal_tau is not None):
         raise ConfigError("--mock-stall and --mock-thermal-tau need --mock")
     correct = _stabilizer(robot, group, traj, str(args.trajectory)) if args.stabilizer \

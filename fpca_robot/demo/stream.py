@@ -122,6 +122,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
             standing pose (it cannot fall; the feet swing clear of the floor).
         stabilize: run the stabilizer on the IMU read over the bus (needs the twin).
     """
+    from fpca_robot.balance import fall_tilt_deg
     from hw.bus import DynamixelBus
     from hw.ports import EmulatedPortHandler
     from hw.streamer import StreamConfig, Streamer
@@ -141,7 +142,7 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
     stabilize = stabilize and twin is not None
     config = StreamConfig(rate_hz=rate, on_stop="hold",
                           return_delay_us=int(robot.bus.return_delay_us),
-                          max_tilt_deg=_fall_tilt_deg(robot) if stabilize else None)
+                          max_tilt_deg=fall_tilt_deg(robot) if stabilize else None)
     span = float(traj.t[-1] - traj.t[0])
     cycles_total = int(math.ceil((span + 2.0) * rate))
 
@@ -189,12 +190,6 @@ def stream_one(state: DemoState, name: str, traj: Any, use_twin: bool,
         report["twin"].update(steps=figures["steps"], distance_m=figures["distance_m"])
     return report
 
-
-def _fall_tilt_deg(robot: Any) -> float:
-    """The ``[stabilizer]`` table's tilt that stops a stream as fallen [deg]."""
-    from fpca_robot.balance import stabilizer_gains
-
-    return float(stabilizer_gains(robot).fall_tilt_deg)
 
 
 def _stabilizer_parts(robot: Any, group: Any, traj: Any, twin: Any) -> tuple[Any, Any]:

@@ -88,7 +88,8 @@ def _bus(tilt_rpy: tuple[float, float, float]) -> tuple[VirtualBus, OpenCrEmulat
 
 
 def _run(synth: LiveSynth, vbus: VirtualBus, group: ServoGroup, seconds: float,
-         on_cycle=None) -> tuple[dict, LiveStabilizer, list]:  # type: ignore[no-untyped-def]
+         on_cycle=None, max_tilt_deg: float | None = None  # type: ignore[no-untyped-def]
+         ) -> tuple[dict, LiveStabilizer, list]:
     stab = LiveStabilizer(ROBOT, synth)
     seen: list[tuple[float | None, np.ndarray, np.ndarray, np.ndarray]] = []
 
@@ -98,7 +99,9 @@ def _run(synth: LiveSynth, vbus: VirtualBus, group: ServoGroup, seconds: float,
         return out
 
     with DynamixelBus(EmulatedPortHandler(vbus), torque_off_on_close=False) as bus:
-        streamer = Streamer(bus, group, config=StreamConfig(rate_hz=RATE), clock=vbus.now,
+        streamer = Streamer(bus, group, config=StreamConfig(rate_hz=RATE,
+                                                            max_tilt_deg=max_tilt_deg),
+                            clock=vbus.now,
                             sleep=vbus.advance, handle_signals=False, imu=ImuReader(bus),
                             correct=correct, imu_required=True, on_cycle=on_cycle)
         report = run_live(streamer, synth, seconds)
@@ -151,6 +154,20 @@ def test_upright_torso_no_correction_and_a_lost_imu_stops_to_a_hold() -> None:
     assert report["final_torque"] == "on (holding)"
     assert all(np.allclose(o, g) for _, g, o, _ in seen)
     assert stab.summary()["foot_load"] == "equal"
+
+
+def test_a_live_walk_whose_torso_tips_over_stops_as_fallen_torque_off() -> None:
+    synth = _synth(PhaseSupport(ROBOT, MODEL.joint_names))
+    vbus, board, group = _bus((0.0, 0.0, 0.0))
+
+    def tip(k: int) -> None:
+        if k == 200:
+            board.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665), (0.0, 1.2, 0.0))  # 69 deg
+
+    report, _, seen = _run(synth, vbus, group, 10.0, tip, max_tilt_deg=45.0)
+    assert report["stopped_reason"] == "fallen"
+    assert report["final_torque"].startswith("off")
+    assert 200 <= len(seen) < 220  # stopped within a few cycles of the fall, not at 10 s
 
 
 def test_cli_live_stabilizer_on_the_mock_bus(tmp_path: Path) -> None:
