@@ -3,12 +3,13 @@
 Every walk (the 24 Bandai-Namco normal walks in ``../shared/mocap/bandai_dataset2`` and
 the four built-in walks, one cycle each, repeated by the ``[balance]`` table's ``cycles``)
 is retargeted with ``--balance --torque-scale`` and validated: all checks with the
-stabilizer, then physics open loop. Per clip it prints the plan (pace factor, torque
-factor, stride scale, ZMP margin, planned speed), the hard checks that failed, and for both
-playbacks the upright time against the whole duration (motion and 2 s hold), the
-footfalls made in physics, the distance along the planned heading against the plan's, and
-the speed. The targets (issue 9): with the stabilizer, hard checks pass, upright the whole
-duration, >= 8 steps, >= 10 s, >= 80 % of the planned distance at >= 0.08 m/s; open loop,
+stabilizer, then physics open loop. Per clip it prints the plan (the range of the support
+phases' time scales, the torque factor, stride scale, ZMP margin), the hard checks that
+failed, and for both playbacks the upright time against the whole duration (motion and
+2 s hold), the footfalls made in physics, the distance along the planned heading against
+the plan's, and the speed (that distance over the motion's duration, settle included).
+The targets (issue 9): with the stabilizer, hard checks pass, upright the whole duration,
+>= 8 steps, >= 10 s, >= 80 % of the planned distance at >= 0.08 m/s; open loop,
 >= 8 steps upright on the built-in walks. ``--perturb N`` also plays a built-in walk of at
 least 30 s (twelve cycles) on N perturbed models with the stabilizer.
 
@@ -72,7 +73,9 @@ def _one(name: str, motion: Motion, periodic: bool, robot: Any) -> dict[str, Any
     row["plan_s"] = time.perf_counter() - start
     bal = res.corrections["balance"]
     traj = res.trajectory
-    row.update(pace=bal["pace_factor"], torque=res.corrections["torque_time_scale"],
+    row.update(pace=bal["pace_factor"], phase_pace=bal["phase_pace"],
+               pacing=res.corrections.get("pacing", {}),
+               torque=res.corrections["torque_time_scale"],
                stride=bal["stride_scale"], zmp_margin_mm=bal["zmp_margin_mm"],
                plan_speed=bal["speed_m_per_s"], plan_steps=bal["footfalls"])
     report = validate_trajectory(robot, traj, stabilizer=True).to_json()
@@ -84,7 +87,8 @@ def _one(name: str, motion: Motion, periodic: bool, robot: Any) -> dict[str, Any
     open_loop, _ = _physics(robot, prep, Thresholds(), stabilizer=False, hold_s=2.0,
                             min_cycles=3)
     row["open"] = {k: open_loop[k] for k in ("upright_s", "duration_s", "steps",
-                                              "distance_m")}
+                                              "distance_m", "planned_distance_m",
+                                              "speed_m_per_s")}
     c = row["closed"]
     ratio = c["distance_m"] / c["planned_distance_m"] if c["planned_distance_m"] else 0.0
     row["targets"] = {
@@ -105,12 +109,15 @@ def _line(r: dict[str, Any]) -> str:
         return f"{r['clip']:<22} ERROR {r['error']}"
     c, o = r["closed"], r["open"]
     ratio = c["distance_m"] / c["planned_distance_m"] if c["planned_distance_m"] else 0.0
-    return (f"{r['clip']:<22} pace x{r['pace']:.2f} torque x{r['torque']:.2f} stride "
+    o_ratio = o["distance_m"] / o["planned_distance_m"] if o["planned_distance_m"] else 0.0
+    lo, hi = r["phase_pace"]
+    return (f"{r['clip']:<22} pace x{lo:.2f}-{hi:.2f} torque x{r['torque']:.2f} stride "
             f"x{r['stride']:.2f} zmp {r['zmp_margin_mm']:5.1f} mm | closed "
             f"{c['upright_s']:5.1f}/{c['duration_s']:5.1f} s {c['steps']:2d} steps "
             f"{100 * ratio:5.1f} % {c['speed_m_per_s']:.3f} m/s "
             f"fail={','.join(r['hard_failures']) or '-'} | open {o['upright_s']:5.1f}/"
-            f"{o['duration_s']:5.1f} s {o['steps']:2d} steps | plan {r['plan_s']:.0f} s")
+            f"{o['duration_s']:5.1f} s {o['steps']:2d} steps {100 * o_ratio:5.1f} % "
+            f"{o['speed_m_per_s']:.3f} m/s | plan {r['plan_s']:.0f} s")
 
 
 def main(argv: list[str] | None = None) -> int:

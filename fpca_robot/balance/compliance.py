@@ -10,6 +10,12 @@ position Jacobian over the leg's joints (finite differences of the leg's kinemat
 goal is then ``q + tau / k_p``. The legs' own weight and the motion's accelerations are
 left out (quasi-static, light legs).
 
+A moving servo lags too: the joint's damping ``d`` (the motor's back-EMF in the model)
+asks ``d qdot`` of it, which it gives only ``d qdot / k_p`` behind its goal, a first-order
+lag of ``d / k_p`` seconds (about 50 ms on the OP3), enough for a swing foot to land a
+centimetre short and the pelvis to fall behind step by step. :func:`lag_offsets` leads the
+goals by that lag (``q + (d / k_p) qdot``); the joint's own motion ``q`` is unchanged.
+
 Units: angles [rad], forces [N], torques [N m], stiffness [N m/rad].
 """
 
@@ -22,7 +28,7 @@ from numpy.typing import NDArray
 from fpca_robot.retarget.ik import RobotLegs
 from fpca_robot.retarget.legs import legs_fk
 
-__all__ = ["compliance_offsets", "servo_stiffness"]
+__all__ = ["compliance_offsets", "lag_offsets", "servo_stiffness"]
 
 FloatArray = NDArray[np.float64]
 
@@ -34,13 +40,16 @@ def servo_stiffness(legs: RobotLegs) -> FloatArray:
 
     A joint without a position actuator gets infinity (no compensation).
     """
-    model = legs.model
-    out = np.full(len(legs.joint_names), np.inf)
+    return _stiffness(legs.model, list(legs.joint_names))
+
+
+def _stiffness(model: mujoco.MjModel, names: list[str]) -> FloatArray:
+    out = np.full(len(names), np.inf)
     for a in range(model.nu):
         j = int(model.actuator_trnid[a, 0])
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
-        if name in legs.joint_names and float(model.actuator_gainprm[a, 0]) > 0:
-            out[legs.joint_names.index(name)] = float(model.actuator_gainprm[a, 0])
+        if name in names and float(model.actuator_gainprm[a, 0]) > 0:
+            out[names.index(name)] = float(model.actuator_gainprm[a, 0])
     return out
 
 
@@ -74,3 +83,27 @@ def compliance_offsets(legs: RobotLegs, q: FloatArray, share: dict[str, FloatArr
         tau = -np.einsum("tak,ta->tk", jac, force)
         out[:, cols] = tau / kp[cols]
     return out
+
+
+def lag_offsets(model: mujoco.MjModel, joint_names: list[str], q: FloatArray,
+                fps: float) -> FloatArray:
+    """Goal offsets [rad], shape (T, J), that cancel the servos' lag behind a moving goal.
+
+    ``(d / k_p) qdot`` per joint, with ``d`` the joint's damping and ``k_p`` its servo
+    stiffness from the MJCF, ``qdot`` by central differences (zero at the ends: the
+    walk starts and ends standing still); joints without a position actuator get none.
+
+    Args:
+        model: the robot's MJCF model (joint damping, position actuators).
+        joint_names: the joints of ``q``, shape (J,).
+        q: joint angles [rad], shape (T, J).
+        fps: sample rate [1/s].
+    """
+    kp = _stiffness(model, list(joint_names))
+    damping = np.array([float(model.dof_damping[model.jnt_dofadr[mujoco.mj_name2id(
+        model, mujoco.mjtObj.mjOBJ_JOINT, name)]]) for name in joint_names])
+    lag = np.where(np.isfinite(kp), damping / kp, 0.0)
+    qdot = np.zeros_like(q)
+    if q.shape[0] >= 3:
+        qdot[1:-1] = 0.5 * (q[2:] - q[:-2]) * fps
+    return np.asarray(qdot * lag, dtype=np.float64)

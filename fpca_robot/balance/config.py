@@ -36,33 +36,40 @@ class BalanceConfig:
         crouch_m: pelvis lowered below its straight-leg height [m].
         zmp_margin_m: the single-support ZMP reference lies this far inside the stance
             sole's inner edge [m].
+        zmp_travel_m: the single-support ZMP reference moves this far from heel to toe
+            through each single support [m] (the CoM keeps moving forward over the stance
+            foot, so the swing foot travels less relative to the pelvis).
         max_reach: largest hip-to-ankle distance over the leg length the plan may use.
         step_width_m: lateral distance between the ankle points [m]; 0 means the
             standing pose's.
         preview_s: ZMP preview horizon [s].
         com_iterations: passes matching the model's full-body CoM to the planned one.
         settle_s: double support held still at the start and the end [s].
-        min_double_support_s: shortest double support of the walk [s] (a quasi-static
-            walk moves its CoM a whole step in it).
+        min_double_support_s: shortest double support of the walk [s] (the human's is
+            a tenth of a second; the ZMP must pass from foot to foot in it).
         cycles: a one-cycle (periodic) clip is repeated this many times.
         plan_fps: sample rate of the planned trajectory [1/s].
         compliance: add to the goals what the loaded servos sag by
             (:mod:`~fpca_robot.balance.compliance`).
+        lag_compensation: with ``compliance``, also lead the goals by the servos' lag
+            behind a moving goal (joint damping over servo stiffness, times the speed).
     """
 
-    lift_m: float = 0.03
+    lift_m: float = 0.025
     stride_scale: float = 0.5
     crouch_m: float = 0.04
     zmp_margin_m: float = 0.012
+    zmp_travel_m: float = 0.07
     max_reach: float = 0.95
     step_width_m: float = 0.0
     preview_s: float = 1.6
     com_iterations: int = 3
-    settle_s: float = 1.0
-    min_double_support_s: float = 0.4
-    cycles: int = 5
+    settle_s: float = 0.3
+    min_double_support_s: float = 0.12
+    cycles: int = 7
     plan_fps: float = 50.0
     compliance: bool = True
+    lag_compensation: bool = True
 
 
 @dataclass(frozen=True)
@@ -93,10 +100,10 @@ class StabilizerGains:
 
 
 _INT_KEYS = {"com_iterations", "cycles"}
-_BOOL_KEYS = {"compliance"}
+_BOOL_KEYS = {"compliance", "lag_compensation"}
 _NON_NEGATIVE = {"step_width_m", "settle_s", "min_double_support_s", "pitch_kp", "pitch_kd",
                  "roll_kp", "roll_kd", "hip_weight", "knee_weight", "ankle_weight", "lift_m",
-                 "crouch_m", "zmp_margin_m"}
+                 "crouch_m", "zmp_margin_m", "zmp_travel_m"}
 _FRACTION = {"stride_scale", "max_reach"}
 
 

@@ -2,7 +2,8 @@
 
 The retargeted walk's stance flags (per frame and foot) and ankle points on the floor give
 one footstep per stance run of each foot. The walk is trimmed to start and end in double
-support (both feet down), so the robot can start from standing and stop standing; a
+support (both feet down), so the robot can start from standing and stop standing (feet
+side by side: the first and the last swing are half steps); a
 one-cycle (periodic) clip is first repeated. The footsteps are then re-placed for a small
 robot walking on flat feet:
 
@@ -12,9 +13,9 @@ robot walking on flat feet:
 - across it each foot is at a fixed half step width from the midline.
 
 Times are put on the robot's timeline: each frame step of the human lasts ``factor / fps``
-on the robot, except in double support, which lasts at least ``min_double_s`` (a
-quasi-static walk moves its centre of mass a whole step while both feet are down, and the
-human's tenth of a second would rush the stance legs); still double support of ``settle``
+on the robot (times a further factor per support phase, ``phase_factors``, where the
+pace is chosen phase by phase), except in double support, which lasts at least
+``min_double_s`` (the ZMP passes from foot to foot in it); still double support of ``settle``
 seconds is added at the start and the end.
 
 Units: positions [m] (world, Z up), times [s].
@@ -22,7 +23,8 @@ Units: positions [m] (world, Z up), times [s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,7 +45,8 @@ MIN_STEP_M = 0.03
 """Shortest foot travel of a swing that counts as a step [m] (robot scale)."""
 
 MIN_STEP_SHARE = 0.4
-"""Shortest foot travel of a step as a share of the foot's median step."""
+"""Shortest foot travel of a step as a share of the foot's median step (of its steps of at
+least ``MIN_STEP_M``)."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,10 @@ class SupportSchedule:
         stride_scale: the factor on the stride.
         frame_times: robot time of each kept source frame [s], shape (K,) (frame
             ``source_start + k``), increasing.
+        phases: support phase of each kept frame step, shape (K - 1,): phase ``p`` is
+            the ``p``-th run of steps with the same feet down (single or double support).
+        phase_factors: the time scale of each phase, shape (P,) (``factor`` times the
+            per-phase factors asked for).
     """
 
     steps: dict[str, list[Footstep]]
@@ -95,6 +102,25 @@ class SupportSchedule:
     settle: float
     stride_scale: float
     frame_times: FloatArray
+    phases: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    phase_factors: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_phases(self) -> int:
+        """Support phases (runs of frame steps with the same feet down)."""
+        return int(self.phases.max()) + 1 if self.phases.size else 0
+
+    def phase_at(self, t: FloatArray) -> NDArray[np.int64]:
+        """The support phase at robot times ``t`` [s], shape (N,).
+
+        The settle at each end counts to the first and the last phase.
+        """
+        if not self.phases.size:
+            return np.zeros(np.shape(t), dtype=np.int64)
+        k = np.floor(np.interp(t, self.frame_times,
+                               np.arange(self.frame_times.shape[0], dtype=np.float64)))
+        return np.asarray(self.phases[np.clip(k.astype(np.int64), 0,
+                                              self.phases.shape[0] - 1)], dtype=np.int64)
 
     @property
     def n_footfalls(self) -> int:
@@ -129,7 +155,9 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
                      cycles: int = 1, min_double_s: float = 0.0,
                      max_gap_s: float = MAX_GAP_S,
                      min_step_m: float = MIN_STEP_M,
-                     min_step_share: float = MIN_STEP_SHARE) -> SupportSchedule:
+                     min_step_share: float = MIN_STEP_SHARE,
+                     phase_factors: Sequence[float] | FloatArray | None = None
+                     ) -> SupportSchedule:
     """Footsteps and support phases on the robot's timeline.
 
     Args:
@@ -148,13 +176,18 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
         max_gap_s: longest run of frames with neither foot down taken as a detection gap
             (both feet down) rather than a flight [s].
         min_step_m: a swing moving the foot less than this, or less than
-            ``min_step_share`` of the foot's median step, is no step: the foot stays
-            down [m].
+            ``min_step_share`` of the median of the foot's steps of at least
+            ``min_step_m``, is no step: the foot stays down [m].
         min_step_share: see ``min_step_m``.
+        phase_factors: a further time scale per support phase (see
+            :attr:`SupportSchedule.phases`), multiplying ``factor``, shape (P,); default
+            1 everywhere. The phases do not depend on the pace, so the count is that of
+            a schedule made without them.
 
     Raises:
-        RetargetError: no frame with both feet down (a run or jog has none), or more than
-            ``max_gap_s`` with neither (a flight phase) in the kept part.
+        RetargetError: no frame with both feet down (a run or jog has none), more than
+            ``max_gap_s`` with neither (a flight phase) in the kept part, or
+            ``phase_factors`` not one positive factor per phase.
     """
     st = np.asarray(stance, dtype=bool)
     pos = np.asarray(ankle_xy, dtype=np.float64)
@@ -190,7 +223,11 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
         moved = [float(np.linalg.norm(np.median(pos[a2:b2, i], axis=0)
                                       - np.median(pos[a1:b1, i], axis=0)))
                  for (a1, b1), (a2, b2) in pairs]
-        least = max(min_step_m, min_step_share * float(np.median(moved))) if moved else 0.0
+        # the median step of the real steps: a foot that touches down briefly mid-swing
+        # (a detector split) makes as many tiny "steps" as real ones
+        real = [d for d in moved if d >= min_step_m]
+        least = max(min_step_m, min_step_share * float(np.median(real))) if real else \
+            min_step_m
         for ((_, b1), (a2, _)), d in zip(pairs, moved, strict=True):
             if d < least:
                 st[b1:a2, i] = True
@@ -205,7 +242,17 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
     heading = heading / np.linalg.norm(heading)
     origin = 0.5 * (pos[0, 0] + pos[0, 1])
     last = st.shape[0] - 1
-    step = np.full(last, factor / fps)
+    change = np.flatnonzero(np.any(st[1:last] != st[:last - 1], axis=1)) + 1
+    phases = np.zeros(last, dtype=np.int64)
+    phases[change] = 1
+    phases = np.cumsum(phases)
+    n_phases = int(phases[-1]) + 1 if last else 0
+    scale = np.ones(n_phases) if phase_factors is None else \
+        np.asarray(phase_factors, dtype=np.float64)
+    if scale.shape != (n_phases,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+        raise RetargetError(f"phase factors: expected {n_phases} positive factors (one per "
+                            f"support phase), got shape {scale.shape}")
+    step = factor * scale[phases] / fps
     both = np.asarray(st.all(axis=1), dtype=bool)
     for a, b in _runs(both[:last]):
         if 0 < a and b < last:
@@ -224,11 +271,16 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
             out.append(Footstep(side, t_on, t_off, stride_scale * float(p @ heading),
                                 sign * 0.5 * step_width))
         steps[side] = out
-    # the feet start and stop side by side: first and last stances at the mean position
-    for k in (0, -1):
-        u = 0.5 * (steps["l"][k].u + steps["r"][k].u)
+    # the feet start and stop side by side: at the start where the foot that lifts last
+    # stands (the leading one: the first swing is a half step), at the end where the foot
+    # that landed first stands (the trailing one: the last swing is a half step)
+    first = max(SIDES, key=lambda side: steps[side][0].t_off)
+    final = min(SIDES, key=lambda side: steps[side][-1].t_on)
+    for k, side_at in ((0, first), (-1, final)):
+        u = steps[side_at][k].u
         for side in SIDES:
             s = steps[side][k]
             steps[side][k] = Footstep(side, s.t_on, s.t_off, u, s.v)
     return SupportSchedule(steps, origin, heading, float(times[last]) + settle, factor,
-                           start, stop, fps, settle, stride_scale, times)
+                           start, stop, fps, settle, stride_scale, times, phases,
+                           factor * scale)

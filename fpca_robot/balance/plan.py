@@ -3,14 +3,17 @@
 From a :class:`~fpca_robot.balance.footsteps.SupportSchedule`:
 
 1. **Feet.** A stance foot is flat on the floor at its footstep, still; a swing foot
-   leaves flat, moves to the next footstep by a minimum-jerk profile (starting after the
-   first and ending before the last twentieth of the swing, so it neither scuffs nor
-   slides),
-   lifted by ``lift`` at mid-swing (``sin^2`` profile), and lands flat. Feet face the
-   heading.
+   leaves flat, moves to the next footstep by a minimum-jerk profile over the whole swing
+   (its start and end are slower than the lift's, so it neither scuffs nor slides; over
+   the whole swing rather than part of it, the joints' peak speed is lower),
+   lifted by ``lift`` at mid-swing (``sin^1.25`` profile, :data:`LIFT_POWER`), and lands
+   flat. Feet face the heading.
 2. **ZMP reference.** In single support, fore and aft where the CoM stands with the
    pelvis over the stance ankle (so the legs reach as far forward as back), and
-   ``zmp_margin`` inside the sole's inner edge; in double support it moves between the two by a
+   ``zmp_margin`` inside the sole's inner edge, moving ``zmp_travel`` from heel to toe
+   through the single support (:func:`zmp_progression`: the CoM keeps moving over the
+   stance foot, so the swing foot travels less relative to the pelvis and the swing
+   joints move less per step); in double support it moves between the two by a
    smoothstep (from and to the feet's midpoint at the start and the end).
 3. **CoM.** ZMP preview control on the cart-table model
    (:mod:`~fpca_robot.balance.preview`) at the crouched CoM height.
@@ -33,7 +36,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from fpca_robot.balance.compliance import compliance_offsets
+from fpca_robot.balance.compliance import compliance_offsets, lag_offsets
 from fpca_robot.balance.footsteps import SIDES, SupportSchedule
 from fpca_robot.balance.preview import preview_com, preview_gains
 from fpca_robot.retarget.ground import SoleBoxes
@@ -44,6 +47,12 @@ __all__ = ["FootPlan", "Plan", "feet_plan", "plan_walk", "zmp_reference"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+LIFT_POWER = 1.25
+"""The swing lift's profile, ``lift * sin(pi tau) ** LIFT_POWER`` over the swing's
+``tau`` in [0, 1]: blunter than ``sin^2``, so the sole is clear of the floor sooner after
+lift-off and later before landing, when a loaded stance leg sags (``sin^2`` lands the
+swing foot short, step after step), still starting and ending at zero speed."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,10 +96,12 @@ def feet_plan(schedule: SupportSchedule, fps: float, lift: float) -> FootPlan:
                 nxt = steps[k + 1]
                 sw = (t > step.t_off + 1e-9) & (t < nxt.t_on - 1e-9)
                 tau = (t[sw] - step.t_off) / max(nxt.t_on - step.t_off, 1e-9)
-                s = _min_jerk((tau - 0.05) / 0.9)
+                # over the whole swing: a minimum-jerk start is slower than the lift
+                # (0.2 mm forward by the time the sole is 1.6 mm up, at a 20th)
+                s = _min_jerk(tau)
                 us[sw] = step.u + s * (nxt.u - step.u)
                 vs[sw] = step.v + s * (nxt.v - step.v)
-                zs[sw] = lift * np.sin(np.pi * tau) ** 2
+                zs[sw] = lift * np.sin(np.pi * tau) ** LIFT_POWER
         u[side], v[side], z[side] = us, vs, zs
     return FootPlan(t, u, v, z, stance)
 
@@ -150,8 +161,43 @@ def zmp_points(soles: SoleBoxes, margin: float,
     return out
 
 
+def _runs(flags: BoolArray) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], flags, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def zmp_progression(stance: BoolArray, travel: float) -> dict[str, FloatArray]:
+    """Fore-aft shift [m] of each foot's ZMP point over its stances, ``{"l"|"r": (N,)}``.
+
+    Through each single support on a foot the point moves at an even pace from
+    ``travel / 2`` behind to ``travel / 2`` ahead of its single-support point (heel to
+    toe); before it (the foot landed in front) it rests behind, after it (the foot is the
+    trailing one) ahead, so in double support the reference passes from the trailing
+    foot's front to the leading foot's back. The first and the last stance start and end
+    at the point itself (the robot starts and stops standing square).
+    """
+    out = {}
+    for i, side in enumerate(SIDES):
+        x = np.zeros(stance.shape[0])
+        runs = _runs(stance[:, i])
+        single = stance[:, i] & ~stance[:, 1 - i]
+        for k, (a, b) in enumerate(runs):
+            lo = -0.5 * travel if k > 0 else 0.0
+            hi = 0.5 * travel if k + 1 < len(runs) else 0.0
+            ss = np.flatnonzero(single[a:b])
+            if not ss.size:
+                x[a:b] = lo if k + 1 < len(runs) else 0.0
+                continue
+            s0, s1 = a + int(ss[0]), a + int(ss[-1]) + 1
+            tau = (np.arange(a, b) - s0 + 0.5) / max(s1 - s0, 1)
+            x[a:b] = lo + (hi - lo) * np.clip(tau, 0.0, 1.0)
+        out[side] = x
+    return out
+
+
 def zmp_reference(feet: FootPlan, soles: SoleBoxes, margin: float,
-                  forward: float | None = None) -> FloatArray:
+                  forward: float | None = None, travel: float = 0.0) -> FloatArray:
     """ZMP reference in heading coordinates ``(u, v)`` [m], shape (N, 2).
 
     Args:
@@ -160,10 +206,18 @@ def zmp_reference(feet: FootPlan, soles: SoleBoxes, margin: float,
         margin: lateral margin inside the sole's inner edge [m].
         forward: fore-aft point of the single-support reference from the ankle [m],
             kept ``margin`` inside the sole's heel and toe; default the sole's centre.
+        travel: heel-to-toe travel of the reference through each single support [m]
+            (:func:`zmp_progression`), kept ``margin`` inside the heel and the toe.
     """
     local = zmp_points(soles, margin, forward)
-    pts = {s: np.stack([feet.u[s] + local[s][0], feet.v[s] + local[s][1]], axis=1)
-           for s in SIDES}
+    shift = zmp_progression(feet.stance, travel)
+    pts = {}
+    for s in SIDES:
+        c, h = soles.centre[s], soles.half[s]
+        heel = float((c[:, 0] - h[:, 0]).min()) + margin
+        toe = float((c[:, 0] + h[:, 0]).max()) - margin
+        x = np.clip(local[s][0] + shift[s], heel, toe)
+        pts[s] = np.stack([feet.u[s] + x, feet.v[s] + local[s][1]], axis=1)
     w = left_share(feet.stance)
     # in double support the midpoint is between the feet's own points
     return np.asarray(w[:, None] * pts["l"] + (1.0 - w[:, None]) * pts["r"], dtype=np.float64)
@@ -222,7 +276,8 @@ def _torso_com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray,
 def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
               q_style: FloatArray, q_start: FloatArray, *, fps: float, lift: float,
               margin: float, pelvis_z: float, ankle_z: float, preview_s: float,
-              iterations: int, compliance: bool = True) -> Plan:
+              iterations: int, compliance: bool = True, zmp_travel: float = 0.0,
+              lag: bool = False) -> Plan:
     """Plan the walk: feet, ZMP reference, preview-controlled CoM, pelvis and legs.
 
     Args:
@@ -240,6 +295,9 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         preview_s: preview horizon [s].
         iterations: CoM passes.
         compliance: add the servo compliance offsets to the goals.
+        zmp_travel: heel-to-toe travel of the single-support ZMP reference [m].
+        lag: with ``compliance``, also lead the goals by the servos' lag
+            (:func:`~fpca_robot.balance.compliance.lag_offsets`).
     """
     feet = feet_plan(schedule, fps, lift)
     n = feet.t.shape[0]
@@ -266,7 +324,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
     # in single support the pelvis stands over the stance ankle: the legs reach as far
     # forward as back
     forward = float(com_rel[0])
-    zmp_uv = zmp_reference(feet, soles, margin, forward=forward)
+    zmp_uv = zmp_reference(feet, soles, margin, forward=forward, travel=zmp_travel)
     zmp = schedule.to_world(zmp_uv[:, 0], zmp_uv[:, 1])
     z_c = pelvis_z + float(com_rel[2])
     gains = preview_gains(1.0 / fps, z_c, preview_s)
@@ -303,5 +361,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         weight = float(mujoco.mj_getTotalmass(model)) * float(-model.opt.gravity[2])
         goal = q + compliance_offsets(legs, q, {"l": share, "r": 1.0 - share}, points,
                                       weight)
+        if lag:
+            goal = goal + lag_offsets(model, list(legs.joint_names), q, fps)
     return Plan(feet.t, q, pelvis, quat, com_w, com_plan, zmp, feet.stance, foot_err,
                 com_err, ankle_w, reach, goal)

@@ -6,9 +6,12 @@
    CoM, full-body CoM iteration, leg IK) at the slowest pace the velocity limits need.
 3. The arms are cleared against the re-planned body again, then the usual limits
    (rate limiting, no further time scaling: the plan already keeps the velocity limits),
-   optional acceleration smoothing, and torque scaling: the walk is re-planned at slower
-   paces (bisection) until the inverse-dynamics torques fit, so every pace tried is a
-   balanced plan, not a slowed copy of one.
+   optional acceleration smoothing.
+4. The pace, phase by phase (:mod:`~fpca_robot.balance.pace`): each single and double
+   support gets the time scale its own peak joint speed (and, with torque scaling, peak
+   torque) needs, re-planned a few times; then torque scaling: the walk is re-planned at
+   uniformly slower paces (bisection) until the inverse-dynamics torques fit, so every
+   pace tried is a balanced plan, not a slowed copy of one.
 
 The trajectory's ``q`` is the planned pose; its ``goal_offset`` the servo compliance
 feed-forward (:mod:`~fpca_robot.balance.compliance`; physics playback drives
@@ -26,6 +29,7 @@ import numpy as np
 
 from fpca_robot.balance.config import BalanceConfig, balance_config
 from fpca_robot.balance.footsteps import SIDES
+from fpca_robot.balance.pace import PACE_ITERATIONS, Pacer, phase_peaks, sample_demand
 from fpca_robot.balance.walk import BalanceResult, balance_walk
 from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import Calibration
@@ -39,6 +43,9 @@ from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 
 __all__ = ["balanced_retarget"]
+
+SETTLED = 0.05
+"""The pacing stops once no phase's time scale would change by more than this share."""
 
 
 def _plan_targets(res: BalanceResult) -> FootTargets:
@@ -84,9 +91,10 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult
     limits = joint_limits(robot)
     corrections: dict[str, Any] = {"periodic": periodic, "ground": True, "balance": None}
 
-    def build(min_factor: float) -> tuple[Trajectory, BalanceResult, Any, dict[str, Any]]:
+    def build(min_factor: float, phases: Any = None
+              ) -> tuple[Trajectory, BalanceResult, Any, dict[str, Any]]:
         res = balance_walk(src.trajectory, robot, legs, cfg, periodic=periodic,
-                           min_factor=min_factor)
+                           min_factor=min_factor, phase_factors=phases)
         q, arms = clear_arms(res.trajectory.q, robot, calib, legs, cfg.plan_fps)
         traj = Trajectory.from_samples(q, robot.joint_names, cfg.plan_fps,
                                        res.trajectory.root_pos, res.trajectory.root_quat)
@@ -105,14 +113,16 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult
                               traj.root_quat, offset)
         return traj, res, report, extra
 
-    traj, res, report, extra = build(1.0)
+    traj, res, report, extra, pacing = _paced(build, robot, torque_scale)
     base = res.schedule.factor
+    phases = pacing["phase_factors"] / base
     corrections["torque_time_scale"] = 1.0
-    if torque_scale:
+    corrections["pacing"] = {k: v for k, v in pacing.items() if k != "phase_factors"}
+    if torque_scale and pacing["peak_torque_ratio"] > 1.0:
         built: dict[int, tuple[Trajectory, BalanceResult, Any, dict[str, Any]]] = {}
 
         def slower(factor: float) -> tuple[Trajectory, float]:
-            out = build(base * factor)
+            out = build(base * factor, phases)
             built[id(out[0])] = out
             return out[0], out[1].schedule.factor / base
 
@@ -130,3 +140,47 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult
         if traj.n_frames == res.plan.t.shape[0] else np.zeros((traj.n_frames, 2))
     return RetargetResult(traj, report, "ik", errors, src.scale, calib, motion.name, solver,
                           corrections)
+
+
+def _paced(build: Any, robot: RobotConfig, torque: bool
+           ) -> tuple[Trajectory, BalanceResult, Any, dict[str, Any], dict[str, Any]]:
+    """The walk re-planned with a time scale per support phase (module docstring, 4).
+
+    Starts at the uniform pace the velocity limits need; each pass scales every phase by
+    its peak demand (:func:`~fpca_robot.balance.pace.repace`). Of the passes, the
+    shortest whose peak velocity ratio is at most 1 (and, with ``torque``, whose peak
+    torque ratio is too) is kept; without one, the pass with the lowest peak torque.
+
+    Returns:
+        ``build``'s four results and the pacing figures: ``passes``, ``phase_factors``
+        (the kept phases' time scales), ``peak_velocity_ratio``, ``peak_torque_ratio``
+        (0 without ``torque``), ``duration_s``.
+    """
+    phases: Any = None
+    pacer: Pacer | None = None
+    best: tuple[Any, ...] | None = None
+    best_key = (np.inf, np.inf)
+    passes = 0
+    for _ in range(PACE_ITERATIONS):
+        out = build(1.0, phases)
+        traj, res = out[0], out[1]
+        passes += 1
+        demand, vel, tau = sample_demand(robot, traj, torque)
+        fits = vel <= 1.0 + 1e-9 and (not torque or tau <= 1.0)
+        key = (0.0 if fits else tau, res.schedule.duration)
+        if key < best_key:
+            best, best_key = (*out, vel, tau), key
+        factors = res.schedule.phase_factors
+        if not factors.size:
+            break
+        pacer = pacer or Pacer(factors.shape[0])
+        new = pacer.update(factors, phase_peaks(demand, traj.t, res.schedule))
+        if fits and float(np.abs(new / factors - 1.0).max()) < SETTLED:
+            break
+        phases = new
+    assert best is not None
+    traj, res, report, extra, vel, tau = best
+    info = {"passes": passes, "phase_factors": res.schedule.phase_factors,
+            "peak_velocity_ratio": vel, "peak_torque_ratio": tau,
+            "duration_s": res.schedule.duration}
+    return traj, res, report, extra, info

@@ -45,6 +45,8 @@ FloatArray = NDArray[np.float64]
 STRIDE_SHRINK = 0.85
 FOOT_TOLERANCE_M = 1e-3
 MAX_ATTEMPTS = 12
+STYLE_WARP_S = 0.3
+"""Width (standard deviation) [s] of the smoothing of the arms' and head's time warp."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +74,8 @@ class BalanceResult:
                 "speed_m_per_s": s.planned_distance_m / walking,
                 "planned_distance_m": s.planned_distance_m,
                 "footfalls": s.n_footfalls, "pace_factor": s.factor,
+                "phase_pace": ([float(s.phase_factors.min()), float(s.phase_factors.max())]
+                               if s.phase_factors.size else [s.factor, s.factor]),
                 "duration_s": s.duration, "settle_s": s.settle,
                 "heading": s.heading.tolist(),
                 "foot_error_mm": 1000.0 * self.plan.foot_error_m,
@@ -133,10 +137,23 @@ def zmp_margin_mm(plan: Plan, soles: SoleBoxes, heading: FloatArray) -> float:
 
 def _style(q_src: FloatArray, schedule: SupportSchedule, t: FloatArray,
            periodic: bool) -> FloatArray:
-    """Source angles resampled onto the plan's times (arms and head keep their style)."""
+    """Source angles resampled onto the plan's times (arms and head keep their style).
+
+    The source time follows the plan's time warp smoothed over ``STYLE_WARP_S`` (a
+    Gaussian, monotonic still): the pace changes from one support phase to the next
+    (:mod:`~fpca_robot.balance.pace`), and an arm swing squeezed into a short double
+    support and stretched through the swings would move the arms in jerks for the sake
+    of a few hundredths of a second of phase with the legs.
+    """
     n = q_src.shape[0]
     kept = schedule.source_start + np.arange(schedule.frame_times.shape[0], dtype=np.float64)
     frame = np.interp(t, schedule.frame_times, kept)
+    if t.shape[0] > 2:
+        dt = float(t[1] - t[0])
+        reach = int(np.ceil(3 * STYLE_WARP_S / dt))
+        kernel = np.exp(-0.5 * (np.arange(-reach, reach + 1) * dt / STYLE_WARP_S) ** 2)
+        padded = np.concatenate([np.full(reach, frame[0]), frame, np.full(reach, frame[-1])])
+        frame = np.convolve(padded, kernel / kernel.sum(), mode="valid")
     if periodic:
         frame = np.mod(frame, n)
         lo = np.floor(frame).astype(int) % n
@@ -151,7 +168,8 @@ def _style(q_src: FloatArray, schedule: SupportSchedule, t: FloatArray,
 
 def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                  cfg: BalanceConfig, *, periodic: bool = False,
-                 min_factor: float = 1.0) -> BalanceResult:
+                 min_factor: float = 1.0,
+                 phase_factors: FloatArray | None = None) -> BalanceResult:
     """Re-plan a retargeted walk so the robot can walk it on its own feet.
 
     Args:
@@ -162,6 +180,8 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
         cfg: the ``[balance]`` settings.
         periodic: the source is one cycle; it is repeated ``cfg.cycles`` times.
         min_factor: the slowest start pace (time scale) to try.
+        phase_factors: a further time scale per support phase, multiplying the pace
+            (:func:`~fpca_robot.balance.footsteps.support_schedule`); default none.
 
     Raises:
         RetargetError: no root path, no double support or a flight phase, or no stride
@@ -190,14 +210,16 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                                     source.fps, factor=factor, stride_scale=stride,
                                     step_width=width, settle=cfg.settle_s,
                                     periodic=periodic, cycles=cfg.cycles,
-                                    min_double_s=cfg.min_double_support_s)
+                                    min_double_s=cfg.min_double_support_s,
+                                    phase_factors=phase_factors)
         n = int(np.floor(schedule.duration * cfg.plan_fps + 1e-9)) + 1
         t = np.arange(n) / cfg.plan_fps
         style = _style(source.q, schedule, t, periodic)
         plan = plan_walk(schedule, legs, soles, style, q_stand, fps=cfg.plan_fps,
                          lift=cfg.lift_m, margin=cfg.zmp_margin_m, pelvis_z=pelvis_z,
                          ankle_z=ankle_z, preview_s=cfg.preview_s,
-                         iterations=cfg.com_iterations, compliance=cfg.compliance)
+                         iterations=cfg.com_iterations, compliance=cfg.compliance,
+                         zmp_travel=cfg.zmp_travel_m, lag=cfg.lag_compensation)
         goal = plan.q if plan.q_goal is None else plan.q_goal
         if plan.foot_error_m > FOOT_TOLERANCE_M or plan.reach > cfg.max_reach:
             stride *= STRIDE_SHRINK

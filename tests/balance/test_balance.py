@@ -57,7 +57,8 @@ def _config_with(tmp_path: Path, extra: str) -> Path:
 
 def test_config_tables_load_with_defaults(robot: RobotConfig, tmp_path: Path) -> None:
     cfg, gains = balance_config(robot), stabilizer_gains(robot)
-    assert cfg.lift_m == pytest.approx(0.03) and cfg.zmp_margin_m == pytest.approx(0.012)
+    assert cfg.lift_m == pytest.approx(0.025) and cfg.zmp_margin_m == pytest.approx(0.012)
+    assert cfg.zmp_travel_m == pytest.approx(0.07) and cfg.lag_compensation
     assert gains.control_hz == pytest.approx(125.0)
     bare = load_robot(_config_with(tmp_path, ""))
     assert balance_config(bare) == type(cfg)()
@@ -66,6 +67,8 @@ def test_config_tables_load_with_defaults(robot: RobotConfig, tmp_path: Path) ->
 @pytest.mark.parametrize("extra, message", [
     ("[balance]\nlift = 0.03", "[balance] lift: unknown key"),
     ("[balance]\nlift_m = -0.01", "[balance] lift_m: -0.01 must be >= 0"),
+    ("[balance]\nzmp_travel_m = -0.01", "[balance] zmp_travel_m: -0.01 must be >= 0"),
+    ("[balance]\nlag_compensation = 1", "[balance] lag_compensation: 1 is not true or false"),
     ("[balance]\nstride_scale = 1.5", "[balance] stride_scale: 1.5 must be a fraction"),
     ("[balance]\ncycles = 2.5", "[balance] cycles: 2.5 is not a whole number"),
     ("[balance]\npreview_s = \"long\"", "[balance] preview_s: 'long' is not a number"),
