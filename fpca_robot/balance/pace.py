@@ -34,17 +34,20 @@ __all__ = ["PACE_ITERATIONS", "TORQUE_TARGET", "VELOCITY_TARGET", "phase_peaks",
 
 FloatArray = NDArray[np.float64]
 
-VELOCITY_TARGET = 0.97
+VELOCITY_TARGET = 0.98
 """Joint speed over its limit that a phase is paced to."""
 
-TORQUE_TARGET = 0.96
+TORQUE_TARGET = 0.98
 """Joint torque over its limit that a phase is paced to."""
 
-PACE_ITERATIONS = 6
+PACE_ITERATIONS = 8
 """Re-plans of the per-phase pace at most."""
 
 MAX_CHANGE = 1.6
 """Largest factor by which one re-plan changes a phase's time scale (either way)."""
+
+FIRST_CHANGE = 3.0
+"""Largest factor of the first update (from the uniform pace)."""
 
 GAIN = 0.6
 """Exponent on a phase's peak demand in its new time scale: the torques of the swing
@@ -144,17 +147,30 @@ class Pacer:
         self.lo = np.zeros(n)
         self.hi = np.full(n, np.inf)
         self.floor = floor
+        self.first = True
 
     def update(self, factors: FloatArray, peaks: FloatArray) -> FloatArray:
         """The next time scales, shape (P,), from this pass's and its peak demands.
 
-        A phase without samples (peak 0) keeps its time scale.
+        A phase without samples (peak 0) keeps its time scale. The first update scales
+        by the whole peak demand (within ``1 / FIRST_CHANGE`` to ``FIRST_CHANGE``): the
+        first pass is the uniform pace, where most phases are far slower than they need
+        be. A bracket whose ends cross (a phase that failed at a slower pace than one at
+        which it fitted: its neighbours changed) is dropped.
         """
         f = np.asarray(factors, dtype=np.float64)
         over = peaks > 1.0
         self.lo = np.where(over, np.maximum(self.lo, f), self.lo)
         self.hi = np.where(~over & (peaks > 0), np.minimum(self.hi, f), self.hi)
-        step = np.clip(np.where(peaks > 0, peaks, 1.0) ** GAIN, 1.0 / MAX_CHANGE, MAX_CHANGE)
+        crossed = self.lo >= self.hi
+        self.lo = np.where(crossed, np.where(over, f, 0.0), self.lo)
+        self.hi = np.where(crossed, np.where(over, np.inf, f), self.hi)
+        demand = np.where(peaks > 0, peaks, 1.0)
+        if self.first:
+            step = np.clip(demand, 1.0 / FIRST_CHANGE, FIRST_CHANGE)
+            self.first = False
+        else:
+            step = np.clip(demand ** GAIN, 1.0 / MAX_CHANGE, MAX_CHANGE)
         new = f * step
         both = (self.lo > 0) & np.isfinite(self.hi)
         mid = np.sqrt(np.maximum(self.lo, 1e-9) * np.where(both, self.hi, 1.0))

@@ -10,8 +10,9 @@ on the floor) at the human's pace and:
    and stride scale: the stride is lowered (x 0.85 a time) until the legs reach every
    footstep within a millimetre without stretching beyond ``max_reach`` of their length
    (a straight knee is a singularity: the swing would start with a jerk), the pace
-   slowed until every joint keeps its velocity limit (the ZMP plan is made at that
-   pace, so the slowed walk stays balanced);
+   slowed until every joint keeps its velocity limit (uniformly, or with per-phase time
+   scales only the support phases where a joint is too fast; the ZMP plan is made at
+   that pace, so the slowed walk stays balanced);
 3. reports the plan's ZMP margin: the least distance of the planned motion's cart-table
    ZMP (from the model's full-body CoM) inside the support polygon of the stance soles.
 
@@ -181,7 +182,8 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
         periodic: the source is one cycle; it is repeated ``cfg.cycles`` times.
         min_factor: the slowest start pace (time scale) to try.
         phase_factors: a further time scale per support phase, multiplying the pace
-            (:func:`~fpca_robot.balance.footsteps.support_schedule`); default none.
+            (:func:`~fpca_robot.balance.footsteps.support_schedule`); default none. Given,
+            a phase where a joint is over its velocity limit is slowed alone.
 
     Raises:
         RetargetError: no root path, no double support or a flight phase, or no stride
@@ -227,10 +229,19 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                     f"stretch to {100 * plan.reach:.0f} % of their length at stride "
                     f"x{stride / STRIDE_SHRINK:.2f}")
             continue
-        ratio = float(velocity_ratio(goal, cfg.plan_fps, v_max).max()) if n > 1 else 0.0
+        step_ratio = velocity_ratio(goal, cfg.plan_fps, v_max).max(axis=1) if n > 1 \
+            else np.zeros(0)
+        ratio = float(step_ratio.max()) if step_ratio.size else 0.0
         if ratio > 1.0:
-            factor *= ratio * 1.03
             last = f"a joint is {ratio:.2f}x its velocity limit"
+            if phase_factors is not None and schedule.n_phases == len(phase_factors):
+                # slow only the phases where a joint is too fast
+                over = np.zeros(schedule.n_phases)
+                np.maximum.at(over, schedule.phase_at(t[:-1]), step_ratio)
+                phase_factors = np.asarray(phase_factors, dtype=np.float64) * np.where(
+                    over > 1.0, over * 1.03, 1.0)
+            else:
+                factor *= ratio * 1.03
             continue
         lower, upper = robot.position_limits()
         offset = np.clip(goal, lower, upper) - plan.q if cfg.compliance else None

@@ -131,6 +131,21 @@ def test_balanced_walk_plan(walk: object, robot: RobotConfig) -> None:
     assert traj.root_pos[:, 2].max() < 0.279 - 0.8 * cfg.crouch_m
 
 
+def test_the_pace_is_chosen_phase_by_phase(walk: object, robot: RobotConfig) -> None:
+    bal = walk.corrections["balance"]  # type: ignore[attr-defined]
+    pacing = walk.corrections["pacing"]  # type: ignore[attr-defined]
+    lo, hi = bal["phase_pace"]
+    # the swings are slowed more than the double supports
+    assert 1.0 <= lo < 0.8 * hi
+    assert pacing["passes"] >= 2 and pacing["peak_velocity_ratio"] <= 1.0
+    traj = walk.trajectory  # type: ignore[attr-defined]
+    goals = traj.q + traj.goal_offset
+    ratio = np.abs(np.diff(goals, axis=0)) * traj.fps / robot.velocity_limits()
+    # the servo goals keep the velocity limits too, and some joint comes near its limit:
+    # no phase is slower than its joints need
+    assert ratio.max() <= 1.0 + 1e-6 and ratio.max() > 0.85
+
+
 def test_stance_feet_flat_and_still_swing_feet_lifted(walk: object,
                                                       robot: RobotConfig) -> None:
     scene = sim_model.load_scene(robot.scene_path)
@@ -285,6 +300,7 @@ def test_balanced_walk_stays_up_in_physics_with_the_stabilizer(walk: object,
     assert upright.passed and phys["upright_s"] == pytest.approx(phys["duration_s"])
     assert phys["stabilizer"] and phys["steps"] >= 4
     assert phys["distance_m"] >= 0.8 * phys["planned_distance_m"] > 0.1
+    assert phys["speed_m_per_s"] >= 0.08
 
 
 def test_validate_cli_reports_physics_over_many_steps(walk: object, tmp_path: Path,
