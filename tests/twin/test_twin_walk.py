@@ -44,7 +44,7 @@ def robot() -> RobotConfig:
 
 @pytest.fixture(scope="module")
 def walk(robot: RobotConfig) -> Trajectory:
-    """The built-in walk cycle, balanced over three cycles (7.4 s, 5 footfalls planned)."""
+    """The built-in walk cycle, balanced over three cycles (4.3 s, 5 footfalls planned)."""
     cfg = dataclasses.replace(balance_config(robot), cycles=3)
     motion = generate_clip("walk", seed=0, clip_index=0, n_cycles=1, fps=30.0)
     return balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
@@ -106,11 +106,12 @@ def test_planned_support_follows_the_footsteps(robot: RobotConfig, walk: Traject
     assert single.any() and (sup.stance.all(axis=1)).any()
     left_only = sup.stance[:, 0] & ~sup.stance[:, 1]
     assert np.all(sup.weight[left_only, 0] == 1.0)
-    # within double support the load moves across smoothly, with the planned CoM
+    # within double support the load moves across smoothly, with the planned CoM (a
+    # third of the way in a tenth of a second: the CoM keeps moving through the swings)
     double = sup.stance.all(axis=1)
     inside = double[1:] & double[:-1]
-    assert np.abs(np.diff(sup.weight[:, 0])[inside]).max() < 0.05
-    assert np.ptp(sup.weight[double, 0]) > 0.5
+    assert np.abs(np.diff(sup.weight[:, 0])[inside]).max() < 0.1
+    assert np.ptp(sup.weight[double, 0]) > 0.25
 
 
 def test_bus_stabilizer_holds_its_correction_without_a_reading(robot: RobotConfig) -> None:
@@ -166,7 +167,8 @@ def test_thirty_seconds_free_standing_through_the_twin(robot: RobotConfig,
     """The issue's Done-when: 30 s of a repeated walk at 125 Hz, IMU over the bus (the one
     long test here, 20-45 s of wall time on two cores; benchmarks/bench_twin_walk.py measures
     the built-in and a synthesized walk over 36-43 s)."""
-    r = stream_walk(robot, walk, stabilizer=True, loops=4)
+    loops = math.ceil(31.0 / float(walk.t[-1]))
+    r = stream_walk(robot, walk, stabilizer=True, loops=loops)
     tw = r["twin"]
     assert r["stopped_reason"] == "completed", r["stop_detail"]
     assert not tw["fell"] and tw["upright_s"] >= 30.0, tw
