@@ -11,7 +11,7 @@ the plan's, and the speed (that distance over the motion's duration, settle incl
 The targets (issue 9): with the stabilizer, hard checks pass, upright the whole duration,
 >= 8 steps, >= 10 s, >= 80 % of the planned distance at >= 0.08 m/s; open loop,
 >= 8 steps upright on the built-in walks. ``--perturb N`` also plays a built-in walk of at
-least 30 s (twelve cycles) on N perturbed models with the stabilizer.
+least 30 s (twenty cycles) on N perturbed models with the stabilizer.
 
 Run: ``python benchmarks/balance_walks.py [--mocap ../shared/mocap] [--start I]
 [--limit K] [--builtin-only | --bandai-only] [--perturb 20] [--json out.json]`` (``--start``
@@ -149,8 +149,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {key:<16} {sum(r['targets'][key] for r in done)} / {len(done)}")
     out: dict[str, Any] = {"clips": rows}
     if args.perturb:
-        # twelve cycles of the built-in walk last more than 30 s at the balanced pace
-        cfg = dataclasses.replace(balance_config(robot), cycles=12)
+        # twenty cycles of the built-in walk last more than 30 s at the balanced pace
+        cfg = dataclasses.replace(balance_config(robot), cycles=20)
         motion = generate_clip("walk", seed=0, clip_index=0, n_cycles=1, fps=30.0)
         res = balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
                                periodic=True, torque_scale=True, config=cfg)

@@ -106,6 +106,14 @@ class SupportSchedule:
     phase_factors: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
+    def mean_factor(self) -> float:
+        """The walk's mean time scale: its robot time over its human time (settles out)."""
+        if self.frame_times.shape[0] < 2:
+            return self.factor
+        human = (self.frame_times.shape[0] - 1) / self.source_fps
+        return float((self.frame_times[-1] - self.frame_times[0]) / human)
+
+    @property
     def n_phases(self) -> int:
         """Support phases (runs of frame steps with the same feet down)."""
         return int(self.phases.max()) + 1 if self.phases.size else 0

@@ -135,7 +135,7 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult
     corrections["balance"] = info
     for key in ("zmp_margin_mm", "stride_scale", "speed_m_per_s"):
         corrections[key] = info[key]
-    report = replace(report, time_scale=res.schedule.factor)
+    report = replace(report, time_scale=res.schedule.mean_factor)
     errors = foot_errors(traj.q, legs, _plan_targets(res)) \
         if traj.n_frames == res.plan.t.shape[0] else np.zeros((traj.n_frames, 2))
     return RetargetResult(traj, report, "ik", errors, src.scale, calib, motion.name, solver,

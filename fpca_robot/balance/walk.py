@@ -74,7 +74,7 @@ class BalanceResult:
         return {"zmp_margin_mm": self.zmp_margin_mm, "stride_scale": s.stride_scale,
                 "speed_m_per_s": s.planned_distance_m / walking,
                 "planned_distance_m": s.planned_distance_m,
-                "footfalls": s.n_footfalls, "pace_factor": s.factor,
+                "footfalls": s.n_footfalls, "pace_factor": s.mean_factor,
                 "phase_pace": ([float(s.phase_factors.min()), float(s.phase_factors.max())]
                                if s.phase_factors.size else [s.factor, s.factor]),
                 "duration_s": s.duration, "settle_s": s.settle,

@@ -51,9 +51,10 @@ sigma_s, peak_before_rad_s2, peak_after_rad_s2}, torque_time_scale (1.0 without
 peak_ratio_before, joint_before, peak_torque_before_nm, peak_ratio_after, joint_after,
 peak_torque_after_nm, limit_nm, max_factor, evaluations, message}, output; with
 --balance also zmp_margin_mm (least planned ZMP margin inside the support polygon),
-stride_scale, speed_m_per_s and balance {zmp_margin_mm, stride_scale, speed_m_per_s,
-planned_distance_m, footfalls, pace_factor, duration_s, settle_s, heading, foot_error_mm,
-com_error_mm}.
+stride_scale, speed_m_per_s, balance {zmp_margin_mm, stride_scale, speed_m_per_s,
+planned_distance_m, footfalls, pace_factor (mean time scale), phase_pace (least and largest
+support-phase time scale), duration_s, settle_s, heading, foot_error_mm, com_error_mm} and
+pacing {passes, peak_velocity_ratio, peak_torque_ratio, duration_s}.
 """
 
 
