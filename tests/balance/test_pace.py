@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from fpca_robot.balance.pace import Pacer, phase_peaks
 from fpca_robot.balance.plan import zmp_progression
 from fpca_robot.errors import RetargetError
 
+REPO = Path(__file__).resolve().parents[2]
 FPS = 30.0
 STEP = 0.3  # foot to foot [m], source scale
 
@@ -166,3 +169,33 @@ def test_zmp_travels_heel_to_toe_through_single_support() -> None:
     k = int(np.flatnonzero(~stance[:, 1])[0]) + 12  # the right foot's first landing
     assert right[k] == pytest.approx(-0.03)
     assert not np.any(zmp_progression(stance, 0.0)["l"])
+
+
+def test_torque_scaling_slows_a_walk_the_pacing_left_over_its_torque_limit(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """With weaker servos (torque margin 0.6) and the pacing aiming at torques 1.6x their
+    limits, no paced walk fits: it is slowed uniformly on top until the torques fit, so
+    the limit does not rest on the pacing converging."""
+    import dataclasses
+
+    from fpca_robot.balance import balance_config, pace
+    from fpca_robot.balance.retarget import balanced_retarget
+    from fpca_robot.demo.family import generate_clip
+    from fpca_robot.retarget import retarget
+    from fpca_robot.retarget.torque_scale import peak_torque
+    from fpca_robot.robot import load_robot
+
+    text = (REPO / "configs" / "op3.toml").read_text()
+    assert "torque_margin = 0.8" in text
+    path = tmp_path / "weak.toml"
+    path.write_text(text.replace("torque_margin = 0.8", "torque_margin = 0.6"))
+    monkeypatch.setattr(pace, "TORQUE_TARGET", 1.6)
+    robot = load_robot(path)
+    cfg = dataclasses.replace(balance_config(robot), cycles=2)
+    motion = generate_clip("walk", seed=0, clip_index=0, n_cycles=1, fps=30.0)
+    res = balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
+                            periodic=True, torque_scale=True, config=cfg)
+    assert res.corrections["pacing"]["peak_torque_ratio"] > 1.0
+    scaling = res.corrections["torque_scaling"]
+    assert scaling["within_limit"] and res.corrections["torque_time_scale"] > 1.0
+    assert peak_torque(robot, res.trajectory).ratio <= 1.0
