@@ -14,7 +14,7 @@ Printed per run: how the stream ended, the simulated time, how long the robot st
 along the heading, the IMU reads, and the speed of the whole loop: simulated seconds per
 wall second (ratio against real time, 1.0).
 
-Run: ``python benchmarks/bench_twin_walk.py [--loops 3] [--cycles 5] [--push 6] [--json F]``.
+Run: ``python benchmarks/bench_twin_walk.py [--loops 5] [--cycles 5] [--push 6] [--json F]``.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def walks(robot: RobotConfig, cycles: int) -> dict[str, Trajectory]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--loops", type=int, default=3)
+    ap.add_argument("--loops", type=int, default=5)
     ap.add_argument("--cycles", type=int, default=5)
     ap.add_argument("--push", type=float, default=0.0, help="forward shove [N] at 3 s")
     ap.add_argument("--only", choices=("walk_000", "synthesized_walk"), default=None)
