@@ -57,7 +57,8 @@ def _config_with(tmp_path: Path, extra: str) -> Path:
 
 def test_config_tables_load_with_defaults(robot: RobotConfig, tmp_path: Path) -> None:
     cfg, gains = balance_config(robot), stabilizer_gains(robot)
-    assert cfg.lift_m == pytest.approx(0.03) and cfg.zmp_margin_m == pytest.approx(0.012)
+    assert cfg.lift_m == pytest.approx(0.025) and cfg.zmp_margin_m == pytest.approx(0.012)
+    assert cfg.zmp_travel_m == pytest.approx(0.07) and cfg.lag_compensation
     assert gains.control_hz == pytest.approx(125.0)
     bare = load_robot(_config_with(tmp_path, ""))
     assert balance_config(bare) == type(cfg)()
@@ -66,6 +67,8 @@ def test_config_tables_load_with_defaults(robot: RobotConfig, tmp_path: Path) ->
 @pytest.mark.parametrize("extra, message", [
     ("[balance]\nlift = 0.03", "[balance] lift: unknown key"),
     ("[balance]\nlift_m = -0.01", "[balance] lift_m: -0.01 must be >= 0"),
+    ("[balance]\nzmp_travel_m = -0.01", "[balance] zmp_travel_m: -0.01 must be >= 0"),
+    ("[balance]\nlag_compensation = 1", "[balance] lag_compensation: 1 is not true or false"),
     ("[balance]\nstride_scale = 1.5", "[balance] stride_scale: 1.5 must be a fraction"),
     ("[balance]\ncycles = 2.5", "[balance] cycles: 2.5 is not a whole number"),
     ("[balance]\npreview_s = \"long\"", "[balance] preview_s: 'long' is not a number"),
@@ -126,6 +129,21 @@ def test_balanced_walk_plan(walk: object, robot: RobotConfig) -> None:
     # torso upright, pelvis crouched below its straight-leg height
     assert np.abs(traj.root_quat[:, 1:3]).max() < 1e-9
     assert traj.root_pos[:, 2].max() < 0.279 - 0.8 * cfg.crouch_m
+
+
+def test_the_pace_is_chosen_phase_by_phase(walk: object, robot: RobotConfig) -> None:
+    bal = walk.corrections["balance"]  # type: ignore[attr-defined]
+    pacing = walk.corrections["pacing"]  # type: ignore[attr-defined]
+    lo, hi = bal["phase_pace"]
+    # the swings are slowed more than the double supports
+    assert 1.0 <= lo < 0.8 * hi
+    assert pacing["passes"] >= 2 and pacing["peak_velocity_ratio"] <= 1.0
+    traj = walk.trajectory  # type: ignore[attr-defined]
+    goals = traj.q + traj.goal_offset
+    ratio = np.abs(np.diff(goals, axis=0)) * traj.fps / robot.velocity_limits()
+    # the servo goals keep the velocity limits too, and some joint comes near its limit:
+    # no phase is slower than its joints need
+    assert ratio.max() <= 1.0 + 1e-6 and ratio.max() > 0.85
 
 
 def test_stance_feet_flat_and_still_swing_feet_lifted(walk: object,
@@ -282,6 +300,7 @@ def test_balanced_walk_stays_up_in_physics_with_the_stabilizer(walk: object,
     assert upright.passed and phys["upright_s"] == pytest.approx(phys["duration_s"])
     assert phys["stabilizer"] and phys["steps"] >= 4
     assert phys["distance_m"] >= 0.8 * phys["planned_distance_m"] > 0.1
+    assert phys["speed_m_per_s"] >= 0.08
 
 
 def test_validate_cli_reports_physics_over_many_steps(walk: object, tmp_path: Path,
