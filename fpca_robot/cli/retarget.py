@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         result = retarget(motion, robot, args.method, time_scale=args.time_scale,
                           solver=args.solver, periodic=args.periodic, smooth=args.smooth,
-                          torque_scale=args.torque_scale, balance=args.balance)
+                          torque_scale=args.torque_scale or args.balance,
+                          balance=args.balance)
         bar.update(1)
         save_trajectory(args.output, result.trajectory)
         bar.update(1)
@@ -164,7 +165,8 @@ def register(subparsers: Any) -> None:
                         "limit and smooth around the wrap")
     parser.add_argument("--balance", action="store_true",
                         help="re-plan a walk for balance: footsteps, ZMP preview CoM, "
-                        "crouched pelvis, upright torso, legs by IK (implies --method ik)")
+                        "crouched pelvis, upright torso, legs by IK (implies --method ik and "
+                        "--torque-scale: a walk paced for the torque limits)")
     from fpca_robot.cli.clips import add_clip_options
 
     add_clip_options(parser, many=False)

@@ -238,7 +238,7 @@ def _balanced(args: argparse.Namespace, model: Any, robot: Any, traj: Any,
     if args.cycles is not None:
         cfg = dataclasses.replace(cfg, cycles=int(args.cycles))
     result = balance_robot_walk(traj, robot, periodic=bool(model.periodic),
-                                torque_scale=bool(args.torque_scale),
+                                torque_scale=True,
                                 config=cfg, where=f"{args.model} ({report['mode']})")
     out = result.trajectory
     summary = result.summary()
@@ -247,7 +247,7 @@ def _balanced(args: argparse.Namespace, model: Any, robot: Any, traj: Any,
     report.update(cycles=cfg.cycles if model.periodic else 1, frames=out.n_frames,
                   fps=out.fps, duration_s=out.duration)
     for key in ("zmp_margin_mm", "stride_scale", "speed_m_per_s", "balance",
-                "torque_time_scale", "torque_scaling", "time_scale"):
+                "torque_time_scale", "torque_scaling", "pacing", "time_scale"):
         if key in summary:
             report[key] = summary[key]
     lo, hi = robot.position_limits()
@@ -361,8 +361,9 @@ def register(subparsers: Any) -> None:
     syn.add_argument("--balance", action="store_true",
                      help="re-plan the synthesized walk for balance, as 'retarget --balance' "
                      "does (root from the foot contacts, footsteps, ZMP preview CoM, legs "
-                     "by IK)")
+                     "by IK), paced for the velocity and torque limits (implies "
+                     "--torque-scale)")
     syn.add_argument("--torque-scale", action="store_true",
-                     help="with --balance: slow the plan's pace until the inverse-dynamics "
-                     "joint torques fit the torque limits")
+                     help="with --balance (which implies it): slow the plan's pace until the "
+                     "inverse-dynamics joint torques fit the torque limits")
     syn.set_defaults(func=run_robot_synth)

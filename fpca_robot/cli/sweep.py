@@ -200,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
                            respect_limits=args.respect_limits, metric=args.metric,
                            physics=not args.no_physics, cycles=cycles, fps=args.fps,
                            duration=args.duration, balance=args.balance,
-                           torque_scale=args.torque_scale,
+                           torque_scale=args.torque_scale or args.balance,
                            stabilizer=args.stabilizer or args.balance)
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
@@ -267,7 +267,7 @@ def register(subparsers: Any) -> None:
                    "--balance the [balance] table's cycles)")
     p.add_argument("--balance", action="store_true",
                    help="re-plan every point's walk for balance (as 'retarget --balance'); "
-                   "implies --stabilizer")
+                   "implies --stabilizer and --torque-scale")
     p.add_argument("--torque-scale", action="store_true",
                    help="slow the retargeted (human models) or balanced motion until the "
                    "joint torques fit the torque limits")

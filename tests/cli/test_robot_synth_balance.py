@@ -52,17 +52,17 @@ def test_robot_synth_balance_writes_a_walk_the_robot_walks(
     assert rep["speed_m_per_s"] > 0.01
     bal = rep["balance"]
     assert bal["footfalls"] >= 4 and bal["planned_distance_m"] > 0.12
-    assert rep["torque_time_scale"] == 1.0 and "torque_scaling" not in rep  # not asked
+    # --balance implies the torque pacing: each phase paced for its peak torque
+    assert rep["pacing"]["peak_torque_ratio"] <= 1.0 + 1e-6
     assert rep["within_limits"] and rep["max_velocity_ratio"] <= 1.0
     assert rep["synthesized"]["fps"] == 30.0 and rep["fps"] == 50.0
     traj = load_trajectory(out)
     assert traj.joint_names == robot.joint_names and traj.fps == 50.0
     assert traj.root_pos is not None and traj.goal_offset is not None
     assert rep["frames"] == traj.n_frames and rep["duration_s"] == pytest.approx(traj.duration)
-    # it walks in physics, closed loop, the whole way along its plan (without
-    # --torque-scale a knee may ask more than the servos' torque: the one check let off)
+    # it walks in physics, closed loop, the whole way along its plan, every hard check kept
     report = validate_trajectory(robot, traj, stabilizer=True).to_json()
-    assert set(report["hard_failures"]) <= {"joint_torque"}, report["hard_failures"]
+    assert report["hard_failures"] == [], report["hard_failures"]
     phys = report["physics"]
     assert phys["upright_s"] >= phys["duration_s"] - 1e-6 and phys["stabilizer"]
     assert phys["steps"] >= 3
