@@ -279,7 +279,8 @@ def check_self_collision(model: mujoco.MjModel, replay: Replay, t: ArrayLike, *,
 
 def check_floor_penetration(model: mujoco.MjModel, replay: Replay, t: ArrayLike, *,
                             floor_geom: str = "floor", threshold_mm: float = 5.0,
-                            hard: bool = True) -> CheckResult:
+                            hard: bool = True,
+                            terrain_geoms: Sequence[str] = ()) -> CheckResult:
     """Depth [mm] to which any robot geom sinks into the floor (0 when none touches it).
 
     Args:
@@ -289,28 +290,34 @@ def check_floor_penetration(model: mujoco.MjModel, replay: Replay, t: ArrayLike,
         floor_geom: name of the floor geom.
         threshold_mm: depth tolerated [mm].
         hard: whether a failure is fatal.
+        terrain_geoms: geoms on the floor (stair treads) that count as floor too.
 
     Raises:
-        SimError: if the model has no geom ``floor_geom``.
+        SimError: if the model has no geom ``floor_geom`` (or a terrain geom).
     """
     _need_contacts(replay)
-    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, floor_geom)
-    if floor < 0:
-        raise SimError(f"floor geom {floor_geom!r} not in the model; load the scene, not the "
-                       "robot alone")
+    ids = []
+    for name in (floor_geom, *terrain_geoms):
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if g < 0:
+            raise SimError(f"floor geom {name!r} not in the model; load the scene, not the "
+                           "robot alone")
+        ids.append(g)
+    ground = np.array(ids)
     ta = np.asarray(t, dtype=np.float64)
     worst = 0.0
     where = ""
     for k, fc in enumerate(replay.contacts):
         if fc.dist.size == 0:
             continue
-        sel = (fc.geoms[:, 0] == floor) | (fc.geoms[:, 1] == floor)
+        on0, on1 = np.isin(fc.geoms[:, 0], ground), np.isin(fc.geoms[:, 1], ground)
+        sel = on0 ^ on1
         if not np.any(sel):
             continue
         depth = -fc.dist[sel] * 1000.0
         i = int(np.argmax(depth))
         if depth[i] > worst:
-            other = [g for g in fc.geoms[sel][i] if g != floor][0]
+            other = [g for g in fc.geoms[sel][i] if g not in ids][0]
             worst = float(depth[i])
             where = f"{model.geom(int(other)).name or f'geom {other}'} at t = {ta[k]:.3f} s"
     if worst < 1e-6:

@@ -180,7 +180,9 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
          height_fraction: float = 0.5, torso: str = "torso", floor_z: float = 0.0,
          stop_on_fall: bool = True, progress: Progress | None = None,
          controller: StepController | None = None, control_period: float = 0.008,
-         foot_geoms: Sequence[Sequence[str]] = FOOT_GEOM_SETS) -> PlaybackResult:
+         foot_geoms: Sequence[Sequence[str]] = FOOT_GEOM_SETS,
+         ground: Callable[[FloatArray], float] | None = None,
+         start_z: float | None = None) -> PlaybackResult:
     """Simulate the position-servoed robot following a joint trajectory.
 
     Args:
@@ -204,6 +206,12 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
         control_period: the controller's period [s] (a whole number of timesteps, at
             least one).
         foot_geoms: per foot (left, right), its sole geoms, for the foot loads.
+        ground: the terrain height [m] under a floor point (x, y), shape (2,): the fall
+            test measures the pelvis height from it (uneven terrain, stairs); default
+            ``floor_z`` everywhere.
+        start_z: the pelvis height to start at [m] (a trajectory whose feet start on
+            terrain of different heights); default the first pose's soles on
+            ``floor_z``.
 
     Returns:
         The :class:`PlaybackResult`.
@@ -234,9 +242,11 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
         np.asarray(root_quat0, dtype=np.float64).reshape(4)
     quat0 = quat0 / np.linalg.norm(quat0)
     first = dict(zip(names, qa[0].tolist(), strict=True))
-    z0 = pelvis_height_on_floor(model, first, root_quat=quat0, floor_z=floor_z)
     xy0 = np.zeros(2) if root_pos0 is None else np.asarray(root_pos0, dtype=np.float64)[:2]
-    height_ref = z0 - floor_z if standing_height is None else float(standing_height)
+    z0 = pelvis_height_on_floor(model, first, root_quat=quat0, floor_z=floor_z) \
+        if start_z is None else float(start_z)
+    floor0 = floor_z if ground is None else float(ground(xy0))
+    height_ref = z0 - floor0 if standing_height is None else float(standing_height)
 
     foot_of_geom = _foot_geom_ids(model, foot_geoms)
     n_feet = len(foot_geoms)
@@ -286,7 +296,8 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
                 data.ctrl[act] = held
             mujoco.mj_step(model, data)
         tilt_now = _tilt_deg(data.xmat[body])
-        z_now = float(data.qpos[a + 2]) - floor_z
+        z_now = float(data.qpos[a + 2]) - (floor_z if ground is None else
+                                           float(ground(data.qpos[a:a + 2])))
         if fell_at is None:
             max_tilt = max(max_tilt, tilt_now)
             if tilt_now > tilt_limit_deg:

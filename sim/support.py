@@ -95,7 +95,7 @@ def check_foot_skating(replay: Replay, t: ArrayLike, stance: ArrayLike, *,
                        detail)
 
 
-def zmp_cart_table(com: ArrayLike, t: ArrayLike, *, floor_z: float = 0.0,
+def zmp_cart_table(com: ArrayLike, t: ArrayLike, *, floor_z: ArrayLike = 0.0,
                    gravity: float = GRAVITY) -> FloatArray:
     """Zero-moment point on the floor from the centre of mass (cart-table model).
 
@@ -105,7 +105,8 @@ def zmp_cart_table(com: ArrayLike, t: ArrayLike, *, floor_z: float = 0.0,
     Args:
         com: centre of mass [m], shape (T, 3).
         t: sample times [s], shape (T,).
-        floor_z: floor height [m].
+        floor_z: floor height [m], scalar or per sample, shape (T,) (the support's height
+            on stairs).
         gravity: gravitational acceleration [m/s^2].
 
     Returns:
@@ -118,7 +119,8 @@ def zmp_cart_table(com: ArrayLike, t: ArrayLike, *, floor_z: float = 0.0,
     _, _, inner, _ = finite_differences(c, ta)
     acc = np.concatenate([inner[:1], inner, inner[-1:]])
     denom = np.maximum(gravity + acc[:, 2], 1e-3)
-    return np.asarray(c[:, :2] - ((c[:, 2] - floor_z) / denom)[:, None] * acc[:, :2],
+    floor = np.asarray(floor_z, dtype=np.float64)
+    return np.asarray(c[:, :2] - ((c[:, 2] - floor) / denom)[:, None] * acc[:, :2],
                       dtype=np.float64)
 
 
@@ -170,7 +172,7 @@ def polygon_signed_distance(point: ArrayLike, hull: ArrayLike) -> float:
 
 
 def check_zmp(replay: Replay, t: ArrayLike, stance: ArrayLike, *,
-              feet: Sequence[FootNames] = FEET, floor_z: float = 0.0,
+              feet: Sequence[FootNames] = FEET, floor_z: ArrayLike = 0.0,
               min_fraction: float = 0.95, max_outside_mm: float = 20.0,
               hard: bool = False) -> tuple[CheckResult, CheckResult]:
     """ZMP inside the support polygon of the stance feet.
@@ -182,7 +184,7 @@ def check_zmp(replay: Replay, t: ArrayLike, stance: ArrayLike, *,
         t: sample times [s], shape (T,).
         stance: stance flags, shape (T, F).
         feet: the feet, in ``stance`` column order.
-        floor_z: floor height [m].
+        floor_z: floor height [m], scalar or per sample, shape (T,).
         min_fraction: fraction of supported frames that must have the ZMP inside.
         max_outside_mm: worst distance outside tolerated [mm].
         hard: whether a failure is fatal (default: a warning).

@@ -22,14 +22,14 @@ Units: positions [m] (world, Z up), times [s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import RetargetError
 
-__all__ = ["Footstep", "SupportSchedule", "support_schedule"]
+__all__ = ["Footstep", "SupportSchedule", "stair_heights", "support_schedule"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -56,6 +56,7 @@ class Footstep:
         t_off: when it lifts [s].
         u: position of the ankle point along the heading [m].
         v: position across it (left positive) [m].
+        z: height of the floor (the stair tread) the foot stands on [m].
     """
 
     side: str
@@ -63,6 +64,7 @@ class Footstep:
     t_off: float
     u: float
     v: float
+    z: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,6 +82,7 @@ class SupportSchedule:
         source_fps: the source's frame rate [1/s].
         settle: still double support at each end [s].
         stride_scale: the factor on the stride.
+        rise: height change from each landing to the next on stairs [m] (0: level).
         frame_times: robot time of each kept source frame [s], shape (K,) (frame
             ``source_start + k``), increasing.
     """
@@ -95,6 +98,7 @@ class SupportSchedule:
     settle: float
     stride_scale: float
     frame_times: FloatArray
+    rise: float = 0.0
 
     @property
     def n_footfalls(self) -> int:
@@ -129,7 +133,8 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
                      cycles: int = 1, min_double_s: float = 0.0,
                      max_gap_s: float = MAX_GAP_S,
                      min_step_m: float = MIN_STEP_M,
-                     min_step_share: float = MIN_STEP_SHARE) -> SupportSchedule:
+                     min_step_share: float = MIN_STEP_SHARE,
+                     rise: float = 0.0) -> SupportSchedule:
     """Footsteps and support phases on the robot's timeline.
 
     Args:
@@ -151,6 +156,10 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
             ``min_step_share`` of the foot's median step, is no step: the foot stays
             down [m].
         min_step_share: see ``min_step_m``.
+        rise: stairs: every landing is this much higher than the one before [m]
+            (negative: down); the feet start and stop where they stand, the leading foot
+            of the first double support one rise above the trailing one (see
+            :func:`stair_heights`). 0: level ground.
 
     Raises:
         RetargetError: no frame with both feet down (a run or jog has none), or more than
@@ -224,11 +233,34 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
             out.append(Footstep(side, t_on, t_off, stride_scale * float(p @ heading),
                                 sign * 0.5 * step_width))
         steps[side] = out
-    # the feet start and stop side by side: first and last stances at the mean position
-    for k in (0, -1):
-        u = 0.5 * (steps["l"][k].u + steps["r"][k].u)
-        for side in SIDES:
-            s = steps[side][k]
-            steps[side][k] = Footstep(side, s.t_on, s.t_off, u, s.v)
+    if rise:
+        steps = stair_heights(steps, rise)
+    else:
+        # the feet start and stop side by side: first and last stances at the mean position
+        for k in (0, -1):
+            u = 0.5 * (steps["l"][k].u + steps["r"][k].u)
+            for side in SIDES:
+                s = steps[side][k]
+                steps[side][k] = Footstep(side, s.t_on, s.t_off, u, s.v)
     return SupportSchedule(steps, origin, heading, float(times[last]) + settle, factor,
-                           start, stop, fps, settle, stride_scale, times)
+                           start, stop, fps, settle, stride_scale, times, rise)
+
+
+def stair_heights(steps: dict[str, list[Footstep]], rise: float) -> dict[str, list[Footstep]]:
+    """Footsteps with their tread heights, one rise per landing.
+
+    The two stances at the start: the trailing foot (behind along the heading) at 0, the
+    leading one at ``rise``; each later landing one ``rise`` above the landing before it.
+    """
+    first = {s: steps[s][0] for s in SIDES}
+    trail, lead = sorted(SIDES, key=lambda s: first[s].u)
+    out = {s: list(steps[s]) for s in SIDES}
+    out[trail][0] = replace(first[trail], z=0.0)
+    out[lead][0] = replace(first[lead], z=rise)
+    landings = sorted(((st.t_on, s, k) for s in SIDES for k, st in enumerate(steps[s])
+                       if k > 0), key=lambda x: x[0])
+    z = rise
+    for _, side, k in landings:
+        z += rise
+        out[side][k] = replace(steps[side][k], z=z)
+    return out

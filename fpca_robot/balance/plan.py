@@ -34,13 +34,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.balance.compliance import compliance_offsets
-from fpca_robot.balance.footsteps import SIDES, SupportSchedule
+from fpca_robot.balance.footsteps import SIDES, Footstep, SupportSchedule
 from fpca_robot.balance.preview import preview_com, preview_gains
+from fpca_robot.balance.stairs import stair_pelvis_heights, stair_swing, support_ground
 from fpca_robot.retarget.ground import SoleBoxes
 from fpca_robot.retarget.ik import RobotLegs
 from fpca_robot.retarget.legs import legs_fk, solve_legs
 
 __all__ = ["FootPlan", "Plan", "feet_plan", "plan_walk", "zmp_reference"]
+
+REACH_MARGIN = 0.03
+"""Share of the leg length kept below ``max_reach`` when the stairs' pelvis height is
+set (the CoM iteration still moves the pelvis a little)."""
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -54,8 +59,11 @@ class FootPlan:
         t: sample times [s], shape (N,).
         u: ankle point along the heading [m], ``{"l"|"r": (N,)}``.
         v: across it [m], ``{"l"|"r": (N,)}``.
-        lift: sole height above the floor [m], ``{"l"|"r": (N,)}``.
+        lift: sole height [m], ``{"l"|"r": (N,)}``: above the floor at 0, the tread's
+            height included on stairs.
         stance: stance flags (left, right), shape (N, 2).
+        tread: the height of each foot's tread [m], ``{"l"|"r": (N,)}``: the one it
+            stands on, or in swing the one it lands on (0 everywhere on level ground).
     """
 
     t: FloatArray
@@ -63,6 +71,7 @@ class FootPlan:
     v: dict[str, FloatArray]
     lift: dict[str, FloatArray]
     stance: BoolArray
+    tread: dict[str, FloatArray] | None = None
 
 
 def _min_jerk(s: FloatArray) -> FloatArray:
@@ -70,29 +79,56 @@ def _min_jerk(s: FloatArray) -> FloatArray:
     return np.asarray(s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s), dtype=np.float64)
 
 
-def feet_plan(schedule: SupportSchedule, fps: float, lift: float) -> FootPlan:
-    """Foot positions and stance flags at ``fps`` over the schedule."""
+def _other_stance(steps: list[Footstep], t_off: float, t_on: float) -> Footstep | None:
+    """The other foot's footstep that carries the robot through a swing."""
+    for o in steps:
+        if o.t_on <= t_off + 1e-9 and o.t_off >= t_on - 1e-9:
+            return o
+    return None
+
+
+def feet_plan(schedule: SupportSchedule, fps: float, lift: float,
+              sole: tuple[float, float] = (-0.05, 0.08)) -> FootPlan:
+    """Foot positions and stance flags at ``fps`` over the schedule.
+
+    ``sole`` is the sole's ``(back, front)`` from the ankle [m], for the swing over stair
+    edges.
+    """
     n = int(np.floor(schedule.duration * fps + 1e-9)) + 1
     t = np.arange(n) / fps
-    u, v, z = {}, {}, {}
+    u, v, z, tread = {}, {}, {}, {}
     stance = np.zeros((n, 2), dtype=bool)
     for i, side in enumerate(SIDES):
         steps = schedule.steps[side]
-        us, vs, zs = np.zeros(n), np.zeros(n), np.zeros(n)
+        us, vs, zs, ts = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
         for k, step in enumerate(steps):
             on = (t >= step.t_on - 1e-9) & (t <= step.t_off + 1e-9)
-            us[on], vs[on] = step.u, step.v
+            us[on], vs[on], zs[on], ts[on] = step.u, step.v, step.z, step.z
             stance[on, i] = True
             if k + 1 < len(steps):
                 nxt = steps[k + 1]
                 sw = (t > step.t_off + 1e-9) & (t < nxt.t_on - 1e-9)
                 tau = (t[sw] - step.t_off) / max(nxt.t_on - step.t_off, 1e-9)
-                s = _min_jerk((tau - 0.05) / 0.9)
+                other = _other_stance(schedule.steps[SIDES[1 - i]], step.t_off, nxt.t_on)
+                if other is not None and max(abs(nxt.z - step.z),
+                                             abs(other.z - step.z)) > 1e-6:
+                    s, zs[sw] = stair_swing(tau, (step.u, other.u, nxt.u),
+                                            (step.z, other.z, nxt.z), sole, lift)
+                else:
+                    s = _min_jerk((tau - 0.05) / 0.9)
+                    zs[sw] = step.z + lift * np.sin(np.pi * tau) ** 2
                 us[sw] = step.u + s * (nxt.u - step.u)
                 vs[sw] = step.v + s * (nxt.v - step.v)
-                zs[sw] = lift * np.sin(np.pi * tau) ** 2
-        u[side], v[side], z[side] = us, vs, zs
-    return FootPlan(t, u, v, z, stance)
+                ts[sw] = nxt.z
+        u[side], v[side], z[side], tread[side] = us, vs, zs, ts
+    return FootPlan(t, u, v, z, stance, tread)
+
+
+def sole_span(soles: SoleBoxes) -> tuple[float, float]:
+    """The soles' ``(back, front)`` from the ankle point along the foot [m]."""
+    back = min(float((soles.centre[s][:, 0] - soles.half[s][:, 0]).min()) for s in SIDES)
+    front = max(float((soles.centre[s][:, 0] + soles.half[s][:, 0]).max()) for s in SIDES)
+    return back, front
 
 
 def _smoothstep(s: FloatArray) -> FloatArray:
@@ -189,6 +225,9 @@ class Plan:
         reach: largest hip-to-ankle distance over the leg's length at the zero pose.
         q_goal: the servo goals [rad], shape (N, J): ``q`` plus the compliance offsets
             (:mod:`~fpca_robot.balance.compliance`), or ``q`` without them.
+        ground: the support's height under the pelvis [m], shape (N,) (0 on level
+            ground; on stairs the stance treads', :func:`~fpca_robot.balance.stairs.
+            support_ground`).
     """
 
     t: FloatArray
@@ -204,6 +243,7 @@ class Plan:
     ankle_world: dict[str, FloatArray]
     reach: float = 0.0
     q_goal: FloatArray | None = None
+    ground: FloatArray | None = None
 
 
 def _torso_com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray,
@@ -222,7 +262,7 @@ def _torso_com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray,
 def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
               q_style: FloatArray, q_start: FloatArray, *, fps: float, lift: float,
               margin: float, pelvis_z: float, ankle_z: float, preview_s: float,
-              iterations: int, compliance: bool = True) -> Plan:
+              iterations: int, compliance: bool = True, max_reach: float = 0.95) -> Plan:
     """Plan the walk: feet, ZMP reference, preview-controlled CoM, pelvis and legs.
 
     Args:
@@ -235,13 +275,15 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         fps: plan sample rate [1/s].
         lift: swing lift [m].
         margin: ZMP reference margin inside the sole's inner edge [m].
-        pelvis_z: pelvis height [m].
+        pelvis_z: pelvis height above the support [m].
         ankle_z: ankle point height above the floor with the foot flat [m].
         preview_s: preview horizon [s].
         iterations: CoM passes.
         compliance: add the servo compliance offsets to the goals.
+        max_reach: on stairs, the pelvis is as high as the stance legs reach within this
+            share of their length (less :data:`REACH_MARGIN`).
     """
-    feet = feet_plan(schedule, fps, lift)
+    feet = feet_plan(schedule, fps, lift, sole_span(soles))
     n = feet.t.shape[0]
     h = schedule.heading
     yaw = float(np.arctan2(h[1], h[0]))
@@ -271,7 +313,16 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
     z_c = pelvis_z + float(com_rel[2])
     gains = preview_gains(1.0 / fps, z_c, preview_s)
     com_plan, _ = preview_com(gains, zmp)
-    pelvis = np.column_stack([com_plan - (rot @ com_rel)[:2], np.full(n, pelvis_z)])
+    assert feet.tread is not None
+    ground = support_ground(feet.tread, feet.stance)
+    pelvis = np.column_stack([com_plan - (rot @ com_rel)[:2], pelvis_z + ground])
+    if any(st.z for side in SIDES for st in schedule.steps[side]):
+        # on stairs the pelvis stands as high as the stance legs reach, at most crouched
+        # over the support
+        reach_m = {s: (max_reach - REACH_MARGIN) * legs.legs[s].length for s in SIDES}
+        hips = {s: np.asarray(legs.legs[s].hip_point, dtype=np.float64) for s in SIDES}
+        pelvis[:, 2] = stair_pelvis_heights(ankle_w, feet.stance, pelvis[:, :2], rot, hips,
+                                            reach_m, pelvis[:, 2], fps)
     eye = np.tile(np.eye(3), (n, 1, 1))
     for _ in range(max(iterations, 1)):
         for s in SIDES:
@@ -304,4 +355,4 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         goal = q + compliance_offsets(legs, q, {"l": share, "r": 1.0 - share}, points,
                                       weight)
     return Plan(feet.t, q, pelvis, quat, com_w, com_plan, zmp, feet.stance, foot_err,
-                com_err, ankle_w, reach, goal)
+                com_err, ankle_w, reach, goal, ground)

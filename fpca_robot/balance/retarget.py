@@ -26,6 +26,7 @@ import numpy as np
 
 from fpca_robot.balance.config import BalanceConfig, balance_config
 from fpca_robot.balance.footsteps import SIDES
+from fpca_robot.balance.stairs import motion_climb
 from fpca_robot.balance.walk import BalanceResult, balance_walk
 from fpca_robot.motion.motion import Motion
 from fpca_robot.retarget.calibration import Calibration
@@ -84,9 +85,11 @@ def balanced_retarget(motion: Motion, robot: RobotConfig, source: RetargetResult
     limits = joint_limits(robot)
     corrections: dict[str, Any] = {"periodic": periodic, "ground": True, "balance": None}
 
+    climb = motion_climb(motion, periodic=periodic) * float(src.scale)
+
     def build(min_factor: float) -> tuple[Trajectory, BalanceResult, Any, dict[str, Any]]:
         res = balance_walk(src.trajectory, robot, legs, cfg, periodic=periodic,
-                           min_factor=min_factor)
+                           min_factor=min_factor, climb_m=climb)
         q, arms = clear_arms(res.trajectory.q, robot, calib, legs, cfg.plan_fps)
         traj = Trajectory.from_samples(q, robot.joint_names, cfg.plan_fps,
                                        res.trajectory.root_pos, res.trajectory.root_quat)

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.balance.config import BalanceConfig
-from fpca_robot.balance.footsteps import SIDES, SupportSchedule, support_schedule
+from fpca_robot.balance.footsteps import SIDES, SupportSchedule, _runs, support_schedule
 from fpca_robot.balance.plan import Plan, plan_walk
 from fpca_robot.errors import RetargetError
 from fpca_robot.motion.rotations import quat_to_matrix
@@ -44,7 +44,13 @@ FloatArray = NDArray[np.float64]
 
 STRIDE_SHRINK = 0.85
 FOOT_TOLERANCE_M = 1e-3
-MAX_ATTEMPTS = 12
+MAX_ATTEMPTS = 16
+
+RISE_SHRINK = 0.9
+"""Factor on the stair rise per attempt when the legs cannot step over the motion's."""
+
+MIN_RISE_SHARE = 0.4
+"""Lowest share of the motion's own rise tried before stairs are refused."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,12 +63,18 @@ class BalanceResult:
         schedule: its footsteps.
         zmp_margin_mm: least margin of the planned ZMP inside the support polygon [mm]
             (negative: outside somewhere).
+        crouch_m: the pelvis crouch cap used [m] (on stairs the legs' reach sets the
+            height).
+        motion_rise_m: on stairs, the motion's own rise per step [m] (the plan's
+            ``schedule.rise`` is lower where the legs cannot step over it).
     """
 
     trajectory: Trajectory
     plan: Plan
     schedule: SupportSchedule
     zmp_margin_mm: float
+    crouch_m: float = 0.0
+    motion_rise_m: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready figures (the retarget report's ``balance``)."""
@@ -75,7 +87,26 @@ class BalanceResult:
                 "duration_s": s.duration, "settle_s": s.settle,
                 "heading": s.heading.tolist(),
                 "foot_error_mm": 1000.0 * self.plan.foot_error_m,
-                "com_error_mm": 1000.0 * self.plan.com_error_m}
+                "com_error_mm": 1000.0 * self.plan.com_error_m,
+                "crouch_m": self.crouch_m,
+                "stairs": self._stairs()}
+
+    def _stairs(self) -> dict[str, Any] | None:
+        """The stairs figures, ``None`` on level ground.
+
+        Keys: ``rise_m``, ``motion_rise_m``, ``rise_share``, ``steps``,
+        ``step_length_m`` {``min``, ``max``}.
+        """
+        from fpca_robot.balance.stairs import stair_step_lengths
+
+        s = self.schedule
+        if not s.rise:
+            return None
+        lengths = stair_step_lengths(s)
+        return {"rise_m": s.rise, "motion_rise_m": self.motion_rise_m,
+                "rise_share": s.rise / self.motion_rise_m if self.motion_rise_m else 1.0,
+                "steps": s.n_footfalls + 1,
+                "step_length_m": {"min": float(lengths.min()), "max": float(lengths.max())}}
 
 
 def _soles(legs: RobotLegs) -> SoleBoxes:
@@ -95,7 +126,14 @@ def _ankle_world(traj: Trajectory, legs: RobotLegs) -> FloatArray:
     return np.stack(out, axis=1)
 
 
-def _source_stance(robot: RobotConfig, traj: Trajectory) -> NDArray[np.bool_]:
+def _source_stance(robot: RobotConfig, traj: Trajectory,
+                   stairs: bool = False) -> NDArray[np.bool_]:
+    """Stance of the source's feet: on the floor at 0, or (stairs) from the root estimate.
+
+    On stairs the source's world feet do not rest at known heights, so the stance comes
+    from the feet's motion relative to the pelvis
+    (:func:`~fpca_robot.robot.root_estimate.estimate_trajectory_root`).
+    """
     from fpca_robot.robot.scene import robot_scene
     from fpca_robot.validation.stance import foot_stance
     from sim import kinematics
@@ -104,17 +142,54 @@ def _source_stance(robot: RobotConfig, traj: Trajectory) -> NDArray[np.bool_]:
         raise RetargetError(f"robot {robot.name}: balancing needs a scene (robot on a floor)")
     assert traj.root_pos is not None and traj.root_quat is not None
     model = robot_scene(robot).scene
+    if stairs:
+        from fpca_robot.robot.root_estimate import estimate_trajectory_root
+
+        return np.asarray(estimate_trajectory_root(traj, model).stance, dtype=bool)
     qpos = kinematics.trajectory_qpos(model, traj.q, traj.joint_names, traj.root_pos,
                                       traj.root_quat)
     rep = kinematics.replay(model, qpos)
     return foot_stance(rep, traj.t)
 
 
+def _worst_limits(plan: Plan, legs: RobotLegs, robot: RobotConfig) -> str:
+    """The leg joints at their limits where the plan's legs miss their footsteps most."""
+    lower, upper = robot.position_limits()
+    names = robot.joint_names
+    at: set[str] = set()
+    for s in SIDES:
+        cols = list(legs.legs[s].columns)
+        q = plan.q[:, cols]
+        hit = (q <= lower[cols] + 1e-3) | (q >= upper[cols] - 1e-3)
+        at.update(names[cols[j]] for j in np.flatnonzero(hit.any(axis=0)))
+    return "joint limits of " + ", ".join(sorted(at)) if at else "no joint limit"
+
+
+def _standing_com_x(legs: RobotLegs, q: FloatArray) -> float:
+    """Fore-aft offset of the full-body CoM from the pelvis in a pose [m] (torso frame).
+
+    The plan's single-support ZMP point lies this far ahead of the stance ankle.
+    """
+    import mujoco
+
+    model = legs.model
+    data = mujoco.MjData(model)
+    for k, name in enumerate(legs.joint_names):
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        data.qpos[int(model.jnt_qposadr[j])] = q[k]
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    root = int(model.body_parentid[model.jnt_bodyid[mujoco.mj_name2id(
+        model, mujoco.mjtObj.mjOBJ_JOINT, legs.joint_names[legs.legs["l"].columns[0]])]])
+    rot = data.xmat[root].reshape(3, 3)
+    return float((rot.T @ (data.subtree_com[root] - data.xpos[root]))[0])
+
+
 def zmp_margin_mm(plan: Plan, soles: SoleBoxes, heading: FloatArray) -> float:
     """Least margin [mm] of the plan's cart-table ZMP inside the stance soles' hull."""
     from sim.support import convex_hull, polygon_signed_distance, zmp_cart_table
 
-    zmp = zmp_cart_table(plan.com, plan.t)
+    zmp = zmp_cart_table(plan.com, plan.t, floor_z=0.0 if plan.ground is None else plan.ground)
     yaw = float(np.arctan2(heading[1], heading[0]))
     rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
     signs = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=np.float64)
@@ -151,7 +226,7 @@ def _style(q_src: FloatArray, schedule: SupportSchedule, t: FloatArray,
 
 def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                  cfg: BalanceConfig, *, periodic: bool = False,
-                 min_factor: float = 1.0) -> BalanceResult:
+                 min_factor: float = 1.0, climb_m: float = 0.0) -> BalanceResult:
     """Re-plan a retargeted walk so the robot can walk it on its own feet.
 
     Args:
@@ -162,6 +237,10 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
         cfg: the ``[balance]`` settings.
         periodic: the source is one cycle; it is repeated ``cfg.cycles`` times.
         min_factor: the slowest start pace (time scale) to try.
+        climb_m: the source's height change at robot scale [m] (per cycle when
+            ``periodic``): stairs (:mod:`~fpca_robot.balance.stairs`) when the rise per
+            footfall it gives exceeds
+            :data:`~fpca_robot.robot.terrain.FLAT_THRESHOLD_M`.
 
     Raises:
         RetargetError: no root path, no double support or a flight phase, or no stride
@@ -169,8 +248,25 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
     """
     if source.root_pos is None or source.root_quat is None:
         raise RetargetError("balancing needs the walk's root path (root_pos, root_quat)")
+    from fpca_robot.balance.plan import sole_span
+    from fpca_robot.balance.stairs import (
+        STAIR_CROUCH_M,
+        rise_per_step,
+        stair_step_lengths,
+        stair_step_needed,
+    )
+    from fpca_robot.robot.terrain import FLAT_THRESHOLD_M
+
     soles = _soles(legs)
     stance = _source_stance(robot, source)
+    landings = sum(max(len(_runs(stance[:, i])) - 1, 0) for i in range(2))
+    rise = rise_per_step(climb_m, periodic=periodic, footfalls=landings)
+    stairs = abs(rise) > FLAT_THRESHOLD_M
+    if not stairs:
+        rise = 0.0
+    else:
+        stance = _source_stance(robot, source, stairs=True)
+    motion_rise = rise
     ankles = _ankle_world(source, legs)
     facing = quat_to_matrix(source.root_quat[:1])[0][:2, 0]
     q_stand = robot.standing_q()
@@ -181,24 +277,48 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
     zero = {s: legs_fk(legs.legs[s], np.zeros((1, len(legs.legs[s].columns))))[0][0]
             for s in SIDES}
     straight_z = ankle_z - float(min(zero[s][2] for s in SIDES))
-    pelvis_z = straight_z - cfg.crouch_m
+    crouch = STAIR_CROUCH_M if stairs else cfg.crouch_m
     v_max = robot.velocity_limits()
     factor, stride = max(min_factor, 1e-3), cfg.stride_scale
+    need = 0.0
+    if stairs:
+        com_x = _standing_com_x(legs, q_stand)
+        need = stair_step_needed(sole_span(soles), com_x, cfg.zmp_margin_m, rise)
     last = ""
     for _ in range(MAX_ATTEMPTS):
+        pelvis_z = straight_z - crouch
         schedule = support_schedule(stance, ankles[:, :, :2], source.root_pos[:, :2], facing,
                                     source.fps, factor=factor, stride_scale=stride,
                                     step_width=width, settle=cfg.settle_s,
                                     periodic=periodic, cycles=cfg.cycles,
-                                    min_double_s=cfg.min_double_support_s)
+                                    min_double_s=cfg.min_double_support_s, rise=rise)
+        if stairs:
+            shortest = float(stair_step_lengths(schedule).min())
+            if shortest < need - 1e-4:
+                # the whole sole must stand on its tread: a longer stride, not a shorter
+                stride *= need / max(shortest, 1e-3)
+                last = (f"a step of {1000 * shortest:.0f} mm is shorter than the "
+                        f"{1000 * need:.0f} mm the treads need")
+                continue
         n = int(np.floor(schedule.duration * cfg.plan_fps + 1e-9)) + 1
         t = np.arange(n) / cfg.plan_fps
         style = _style(source.q, schedule, t, periodic)
         plan = plan_walk(schedule, legs, soles, style, q_stand, fps=cfg.plan_fps,
                          lift=cfg.lift_m, margin=cfg.zmp_margin_m, pelvis_z=pelvis_z,
                          ankle_z=ankle_z, preview_s=cfg.preview_s,
-                         iterations=cfg.com_iterations, compliance=cfg.compliance)
+                         iterations=cfg.com_iterations, compliance=cfg.compliance,
+                         max_reach=cfg.max_reach)
         goal = plan.q if plan.q_goal is None else plan.q_goal
+        if stairs and (plan.foot_error_m > FOOT_TOLERANCE_M or plan.reach > cfg.max_reach):
+            last = (f"with {1000 * rise:+.0f} mm rises and {1000 * need:.0f} mm steps the legs "
+                    f"miss a footstep by {1000 * plan.foot_error_m:.1f} mm (at "
+                    f"{_worst_limits(plan, legs, robot)}) or stretch to "
+                    f"{100 * plan.reach:.0f} % of their length")
+            if abs(rise) * RISE_SHRINK < MIN_RISE_SHARE * abs(motion_rise):
+                raise RetargetError(f"the stairs cannot be climbed: {last}")
+            # lower steps: the rise the legs can step over, reported against the motion's
+            rise *= RISE_SHRINK
+            continue
         if plan.foot_error_m > FOOT_TOLERANCE_M or plan.reach > cfg.max_reach:
             stride *= STRIDE_SHRINK
             last = (f"the legs miss a footstep by {1000 * plan.foot_error_m:.1f} mm or "
@@ -215,5 +335,6 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
         traj = Trajectory(np.arange(n) / cfg.plan_fps, plan.q, robot.joint_names,
                           cfg.plan_fps, plan.root_pos, plan.root_quat, offset)
         return BalanceResult(traj, plan, schedule, zmp_margin_mm(plan, soles,
-                                                                 schedule.heading))
+                                                                 schedule.heading),
+                             crouch, motion_rise)
     raise RetargetError(f"no balanced walk found in {MAX_ATTEMPTS} attempts: {last}")

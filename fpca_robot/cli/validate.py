@@ -31,6 +31,12 @@ checks (hard ones decide the exit status, soft ones warn):
 A trajectory without root_pos is replayed above the origin with its lowest sole on the
 floor ("root path: floor-fit").
 
+terrain (--terrain auto): the stance phases of the trajectory's feet along its root path
+give footfall heights; where they differ by more than 15 mm the scene gets stairs (one
+tread per level, each riser halfway between the feet on either side of it; a one-cycle
+trajectory's footfalls repeated for every cycle played), stance, floor penetration and
+ZMP are measured from the tread under each foot, and physics plays on the treads.
+
 exit status: 0 every hard check passed, 1 one failed, 2 bad input.
 
 examples:
@@ -39,6 +45,7 @@ examples:
   fpca-robot validate walk.npz --json - --no-physics   JSON on standard output
   fpca-robot validate walk.npz --stabilizer            closed-loop torso stabilizer
   fpca-robot validate walk.npz --stabilizer --perturb 20 --seed 1
+  fpca-robot validate upstairs.npz --stabilizer --terrain auto   on its own stairs
 
 JSON keys: robot, trajectory, frames, fps, duration_s, root_source, checks [{name, value,
 threshold, unit, passed, hard, op, detail, per_joint?}], passed, hard_failures, warnings,
@@ -46,7 +53,10 @@ fell_at_s, physics {fell, fell_at_s, fall_reason, max_tilt_deg, tracking_rmse_ra
 per_joint_rmse_rad, standing_height_m, sim_time_s, wall_time_s, realtime_factor,
 mujoco_warnings, upright_s, duration_s (motion and hold), motion_s, hold_s, steps
 (footfalls made in physics), distance_m (pelvis travel along the planned heading),
-planned_distance_m, distance_ratio, speed_m_per_s, periodic, cycles, stabilizer} or null,
+planned_distance_m, distance_ratio, speed_m_per_s, periodic, cycles, stabilizer, stairs
+(on stairs: {start_tread, last_tread, steps_climbed, planned_steps, last_tread_per_foot})}
+or null, terrain {mode, kind (flat or stairs), footfalls, note, treads, heights_m,
+rises_m, runs_m, edges_m, heading?},
 peak_torque_nm, stall_torque_nm, thresholds; with --perturb also perturbation {n, seed,
 stabilizer, upright_fraction, runs [{mass_total, friction, gain_min, gain_max, contact,
 upright_s, duration_s, steps, distance_m, fell_at_s}]}.
@@ -98,7 +108,8 @@ def run_validate(args: argparse.Namespace) -> int:
               file=sys.stderr) as bar:
         report = validate_trajectory(config, traj, physics=not args.no_physics,
                                      where=str(args.trajectory), progress=bar.update,
-                                     stabilizer=args.stabilizer, hold_s=args.hold)
+                                     stabilizer=args.stabilizer, hold_s=args.hold,
+                                     terrain=args.terrain)
         if args.perturb:
             from fpca_robot.validation.validate import perturbation_report
 
@@ -211,6 +222,10 @@ def register(subparsers: Any) -> None:
                    "servo gain +-20 %%, softer foot contact) and report the fraction that "
                    "stays up")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations (0)")
+    p.add_argument("--terrain", choices=("auto", "flat"), default="auto",
+                   help="auto (default): stairs built from the trajectory's own footfall "
+                   "heights where they differ by more than 15 mm, else the flat floor; "
+                   "flat: always the flat floor")
     p.set_defaults(func=run_validate)
 
     r = subparsers.add_parser(

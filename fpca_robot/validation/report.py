@@ -72,6 +72,8 @@ class ValidationReport:
         physics: physics-playback figures (``upright_s``, ``steps``, ``distance_m``...),
             ``None`` without physics.
         perturbation: the perturbed-model playbacks (``validate --perturb``), or ``None``.
+        terrain: the terrain validated on (``validate --terrain``: ``mode``, ``kind``
+            ``"flat"`` or ``"stairs"``, ``rises_m``, ``runs_m``...), or ``None``.
     """
 
     robot: str
@@ -88,6 +90,7 @@ class ValidationReport:
     unsupported_moment_nm: float = 0.0
     physics: Mapping[str, Any] | None = None
     perturbation: Mapping[str, Any] | None = None
+    terrain: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "checks", tuple(self.checks))
@@ -95,6 +98,7 @@ class ValidationReport:
         object.__setattr__(self, "stall_torque_nm", _frozen(self.stall_torque_nm))
         object.__setattr__(self, "physics", _frozen(self.physics))
         object.__setattr__(self, "perturbation", _frozen(self.perturbation))
+        object.__setattr__(self, "terrain", _frozen(self.terrain))
 
     @property
     def passed(self) -> bool:
@@ -158,6 +162,8 @@ class ValidationReport:
         }
         if self.perturbation is not None:
             out["perturbation"] = dict(self.perturbation)
+        if self.terrain is not None:
+            out["terrain"] = dict(self.terrain)
         return out
 
 
@@ -182,6 +188,14 @@ def format_report(report: ValidationReport) -> str:
         if c.detail and (not c.passed or c.name in ("joint_torque", "physics_upright")):
             lines.append(f"{'':<4}{c.detail}")
     lines.append("")
+    ter = report.terrain
+    if ter is not None and ter.get("kind") == "stairs":
+        rises = ", ".join(f"{1000 * r:+.0f}" for r in ter["rises_m"])
+        runs = ", ".join(f"{1000 * r:.0f}" for r in ter["runs_m"])
+        lines.append(f"terrain: stairs from the footfalls, {ter['treads']} treads, rises "
+                     f"[{rises}] mm, runs [{runs}] mm")
+    elif ter is not None:
+        lines.append(f"terrain: flat ({ter['mode']}{': ' + ter['note'] if ter['note'] else ''})")
     phys = report.physics
     if phys is not None:
         lines.append(f"physics: {phys['sim_time_s']:.2f} s simulated in "
@@ -192,6 +206,11 @@ def format_report(report: ValidationReport) -> str:
                          f"({phys['cycles']} cycle(s) and a {phys['hold_s']:g} s hold), "
                          f"{phys['steps']} steps, {phys['distance_m']:.3f} of "
                          f"{phys['planned_distance_m']:.3f} m planned")
+        stairs = phys.get("stairs")
+        if stairs:
+            lines.append(f"  stairs: {stairs['steps_climbed']} of {stairs['planned_steps']} "
+                         f"steps climbed (tread {stairs['start_tread']} to "
+                         f"{stairs['last_tread']})")
     pert = report.perturbation
     if pert:
         lines.append(f"perturbed models: {100 * pert['upright_fraction']:.0f} % of "

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fpca_robot.motion.contacts import ContactParams, clean_phases, point_contact
+from fpca_robot.robot.terrain import Staircase
 from sim.kinematics import FEET, FootNames, Replay, replay
 
 __all__ = [
@@ -87,7 +88,8 @@ def _rate(t: FloatArray) -> float:
 
 def foot_stance(replay: Replay, t: ArrayLike, *, feet: Sequence[FootNames] = FEET,
                 params: ContactParams = ROBOT_CONTACT_PARAMS,
-                floor_z: float = 0.0, relative_speed: bool = True) -> BoolArray:
+                floor_z: float | None = 0.0, relative_speed: bool = True,
+                terrain: Staircase | None = None) -> BoolArray:
     """Stance (True) or swing per frame and foot.
 
     A foot is in stance while its heel or its toe is in contact
@@ -103,8 +105,11 @@ def foot_stance(replay: Replay, t: ArrayLike, *, feet: Sequence[FootNames] = FEE
         t: sample times [s], shape (T,).
         feet: the feet, in output column order.
         params: contact thresholds (speeds at :data:`REFERENCE_FOOT_SPEED`).
-        floor_z: floor height [m].
+        floor_z: floor height [m]; ``None``: each still run of a point rests at its own
+            level (no known floor: stairs whose heights are not known yet).
         relative_speed: scale the speed thresholds to the motion's foot speed.
+        terrain: heights are measured from the tread under each point instead of from
+            ``floor_z``.
 
     Returns:
         Stance flags, shape (T, F).
@@ -121,7 +126,9 @@ def foot_stance(replay: Replay, t: ArrayLike, *, feet: Sequence[FootNames] = FEE
     for i, f in enumerate(feet):
         on = np.zeros(n, dtype=bool)
         for site in (f.heel, f.toe):
-            on |= point_contact(replay.sites[site], fps, up=2, params=params, ground=floor_z)
+            p = replay.sites[site]
+            ground = floor_z if terrain is None else terrain.height_at(p[:, :2])
+            on |= point_contact(p, fps, up=2, params=params, ground=ground)
         stance[:, i] = clean_phases(on, min_stance, min_swing)
     return stance
 

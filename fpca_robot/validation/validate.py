@@ -20,6 +20,7 @@ that view, not a walk through space.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -28,8 +29,10 @@ from numpy.typing import NDArray
 from fpca_robot.errors import ConfigError
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.scene import Prepared, prepare
+from fpca_robot.robot.terrain import Staircase, terrain_scene
 from fpca_robot.robot.trajectory import Trajectory
 from fpca_robot.validation.report import Thresholds, ValidationReport
+from fpca_robot.validation.terrain import TERRAIN_MODES, TerrainChoice, choose_terrain
 from fpca_robot.validation.walk import HOLD_S, MIN_CYCLES
 
 __all__ = ["perturbation_report", "validate_trajectory"]
@@ -55,8 +58,8 @@ def _acceleration_limits(config: RobotConfig, model: Any) -> FloatArray:
 def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool = True,
                         thresholds: Thresholds | None = None, where: str = "<trajectory>",
                         progress: Progress | None = None, stabilizer: bool = False,
-                        hold_s: float = HOLD_S, min_cycles: int = MIN_CYCLES
-                        ) -> ValidationReport:
+                        hold_s: float = HOLD_S, min_cycles: int = MIN_CYCLES,
+                        terrain: str = "flat") -> ValidationReport:
     """Run every check of a trajectory on the robot.
 
     Args:
@@ -71,6 +74,11 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
             ``[stabilizer]`` gains) in the physics playback.
         hold_s: seconds of holding the last pose after the motion in physics.
         min_cycles: a periodic trajectory (one cycle) is played this many times.
+        terrain: ``"flat"`` (the scene's floor) or ``"auto"``: stairs built from the
+            trajectory's own footfall heights where they differ
+            (:func:`~fpca_robot.validation.terrain.choose_terrain`); the kinematic checks
+            measure heights from the tread under each foot and physics plays on the
+            treads.
 
     Returns:
         The report (:class:`~fpca_robot.validation.report.ValidationReport`; its
@@ -79,12 +87,21 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
     """
     from fpca_robot.validation.stance import foot_stance
     from sim import checks, kinematics, support, torques
+    from sim.terrain import terrain_geom_names
 
     th = thresholds or Thresholds()
     prep = prepare(config, traj, where=where)
     model, names, t, q = prep.model, prep.joint_names, prep.t, prep.q
     rep = kinematics.replay(model, prep.qpos, contacts=True, progress=progress)
-    stance = foot_stance(rep, t)
+    choice = _terrain(config, prep, rep, terrain, min_cycles)
+    stairs = choice.stairs
+    if stairs is not None:
+        assert config.scene_path is not None       # prepare checked it
+        model = terrain_scene(config.scene_path, stairs)
+        prep = replace(prep, model=model)
+        rep = kinematics.replay(model, prep.qpos, contacts=True)
+    stance = foot_stance(rep, t, terrain=stairs)
+    support_z = 0.0 if stairs is None else _support_height(rep, stance, stairs)
     stall = np.array([config.servo_models[j.model].stall_torque_nm for j in config.joints])
     terms = torques.joint_torque_terms(model, prep.qpos, t, names, stance=stance)
     tau = terms.torque
@@ -93,10 +110,11 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
         checks.check_velocity_limits(q, t, names, config.velocity_limits()),
         checks.check_acceleration_limits(q, t, names, _acceleration_limits(config, model)),
         checks.check_self_collision(model, rep, t, tolerance_mm=th.self_collision_mm),
-        checks.check_floor_penetration(model, rep, t, threshold_mm=th.penetration_mm),
+        checks.check_floor_penetration(model, rep, t, threshold_mm=th.penetration_mm,
+                                       terrain_geoms=terrain_geom_names(model)),
         support.check_foot_skating(rep, t, stance, threshold_mm=th.skating_mm),
         *support.check_zmp(rep, t, stance, min_fraction=th.zmp_fraction,
-                           max_outside_mm=th.zmp_outside_mm),
+                           max_outside_mm=th.zmp_outside_mm, floor_z=support_z),
         torques.check_joint_torques(tau, t, names, config.torque_limits(), stall_torque=stall,
                                     damping_torque=terms.damping),
     ]
@@ -104,7 +122,7 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
     if physics:
         phys, physics_results = _physics(config, prep, th, stabilizer=stabilizer,
                                          hold_s=hold_s, min_cycles=min_cycles,
-                                         progress=progress)
+                                         progress=progress, stairs=stairs)
         results += physics_results
     return ValidationReport(
         robot=config.name, trajectory=where, frames=int(t.shape[0]), fps=prep.fps,
@@ -113,12 +131,43 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
         peak_torque_nm=dict(zip(names, np.abs(tau).max(axis=0).tolist(), strict=True)),
         stall_torque_nm=dict(zip(names, stall.tolist(), strict=True)),
         unsupported_force_n=float(terms.residual_force.max(initial=0.0)),
-        unsupported_moment_nm=float(terms.residual_moment.max(initial=0.0)))
+        unsupported_moment_nm=float(terms.residual_moment.max(initial=0.0)),
+        terrain=choice.to_json())
+
+
+def _terrain(config: RobotConfig, prep: Prepared, rep: Any, mode: str,
+             min_cycles: int) -> TerrainChoice:
+    """The terrain to validate on, from the replayed trajectory's footfalls."""
+    from fpca_robot.validation.walk import playback_samples
+
+    if mode not in TERRAIN_MODES:
+        raise ConfigError(f"terrain {mode!r}: expected one of {', '.join(TERRAIN_MODES)}")
+    if mode == "flat":
+        return TerrainChoice(mode, None, 0)
+    if prep.root_source != "trajectory":
+        return TerrainChoice(mode, None, 0, "no root path: flat floor")
+    samples = playback_samples(prep.t, prep.q, prep.root_pos, prep.root_quat, hold_s=0.0,
+                               min_cycles=min_cycles)
+    return choose_terrain(rep, prep.t, prep.root_pos, mode=mode, periodic=samples.periodic,
+                          cycles=samples.cycles, heading=samples.heading)
+
+
+def _support_height(rep: Any, stance: Any, stairs: Staircase) -> FloatArray:
+    """Per frame, the mean tread height under the stance feet [m], shape (T,)."""
+    from sim.kinematics import FEET
+
+    under = np.stack([stairs.height_at(rep.sites[f.sole][:, :2]) for f in FEET], axis=1)
+    st = np.asarray(stance, dtype=bool)
+    count = st.sum(axis=1)
+    mean = np.where(count > 0, (under * st).sum(axis=1) / np.maximum(count, 1),
+                    under.mean(axis=1))
+    return np.asarray(mean, dtype=np.float64)
 
 
 def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer: bool,
              hold_s: float, min_cycles: int, progress: Progress | None = None,
-             model: Any = None) -> tuple[dict[str, Any], list[Any]]:
+             model: Any = None, stairs: Staircase | None = None
+             ) -> tuple[dict[str, Any], list[Any]]:
     """Physics playback of the whole motion (cycles repeated, then a hold)."""
     import mujoco
 
@@ -139,11 +188,15 @@ def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer:
         gains = stabilizer_gains(config)
         controller = Stabilizer(config, gains)
         period = 1.0 / gains.control_hz
+    terrain: dict[str, Any] = {}
+    if stairs is not None:
+        terrain = {"ground": lambda xy: float(stairs.height_at(xy)),
+                   "start_z": float(prep.root_pos[0, 2]) + 1e-4}
     result = playback.play(model, samples.t, samples.q, prep.joint_names,
                            root_pos0=prep.root_pos[0], root_quat0=prep.root_quat[0],
                            standing_height=standing, tilt_limit_deg=th.fall_tilt_deg,
                            height_fraction=th.fall_height_fraction, progress=progress,
-                           controller=controller, control_period=period)
+                           controller=controller, control_period=period, **terrain)
     duration = float(samples.t[-1] - samples.t[0])
     checks = playback.physics_checks(result, duration,
                                      rmse_threshold_rad=th.tracking_rmse_rad,
@@ -157,6 +210,12 @@ def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer:
             "sim_time_s": result.sim_time_s, "wall_time_s": result.wall_time_s,
             "realtime_factor": result.realtime_factor, "mujoco_warnings": result.warnings,
             **walk_figures(result, samples, weight_n=weight, stabilizer=stabilizer)}
+    if stairs is not None:
+        from fpca_robot.validation.terrain import treads_reached
+        from sim import kinematics
+
+        phys["stairs"] = treads_reached(stairs, kinematics.replay(model, result.qpos),
+                                        result.foot_load, weight)
     return phys, checks
 
 
