@@ -182,7 +182,7 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
          controller: StepController | None = None, control_period: float = 0.008,
          foot_geoms: Sequence[Sequence[str]] = FOOT_GEOM_SETS,
          ground: Callable[[FloatArray], float] | None = None,
-         start_z: float | None = None) -> PlaybackResult:
+         start_z: float | None = None, q0: ArrayLike | None = None) -> PlaybackResult:
     """Simulate the position-servoed robot following a joint trajectory.
 
     Args:
@@ -212,6 +212,8 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
         start_z: the pelvis height to start at [m] (a trajectory whose feet start on
             terrain of different heights); default the first pose's soles on
             ``floor_z``.
+        q0: the joint angles to start at [rad], shape (J,) (the pose the goals sag to
+            under load, where the trajectory's feet stand); default the first goal.
 
     Returns:
         The :class:`PlaybackResult`.
@@ -241,7 +243,8 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
     quat0 = np.array([1.0, 0.0, 0.0, 0.0]) if root_quat0 is None else \
         np.asarray(root_quat0, dtype=np.float64).reshape(4)
     quat0 = quat0 / np.linalg.norm(quat0)
-    first = dict(zip(names, qa[0].tolist(), strict=True))
+    start_q = qa[0] if q0 is None else np.asarray(q0, dtype=np.float64).reshape(len(names))
+    first = dict(zip(names, start_q.tolist(), strict=True))
     xy0 = np.zeros(2) if root_pos0 is None else np.asarray(root_pos0, dtype=np.float64)[:2]
     z0 = pelvis_height_on_floor(model, first, root_quat=quat0, floor_z=floor_z) \
         if start_z is None else float(start_z)
@@ -254,7 +257,7 @@ def play(model: mujoco.MjModel, t: ArrayLike, q: ArrayLike, joint_names: Sequenc
     a = root.qpos_adr
     data.qpos[a:a + 3] = (xy0[0], xy0[1], z0 + 1e-4)
     data.qpos[a + 3:a + 7] = quat0
-    data.qpos[qcols] = qa[0]
+    data.qpos[qcols] = start_q
     data.ctrl[act] = qa[0]
     mujoco.mj_forward(model, data)
 

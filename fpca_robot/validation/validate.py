@@ -190,8 +190,10 @@ def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer:
         period = 1.0 / gains.control_hz
     terrain: dict[str, Any] = {}
     if stairs is not None:
+        # the trajectory's first pose where it stands, its feet on their treads (the goals
+        # add the servos' sag, which the loaded servos give back)
         terrain = {"ground": lambda xy: float(stairs.height_at(xy)),
-                   "start_z": float(prep.root_pos[0, 2]) + 1e-4}
+                   "start_z": float(prep.root_pos[0, 2]) + 1e-4, "q0": prep.q[0]}
     result = playback.play(model, samples.t, samples.q, prep.joint_names,
                            root_pos0=prep.root_pos[0], root_quat0=prep.root_quat[0],
                            standing_height=standing, tilt_limit_deg=th.fall_tilt_deg,
