@@ -251,6 +251,8 @@ def stair_heights(steps: dict[str, list[Footstep]], rise: float) -> dict[str, li
 
     The two stances at the start: the trailing foot (behind along the heading) at 0, the
     leading one at ``rise``; each later landing one ``rise`` above the landing before it.
+    The first and the last double support are made as long as the median of the others
+    (the trailing foot starts, the leading foot stops that far apart).
     """
     first = {s: steps[s][0] for s in SIDES}
     trail, lead = sorted(SIDES, key=lambda s: first[s].u)
@@ -263,4 +265,21 @@ def stair_heights(steps: dict[str, list[Footstep]], rise: float) -> dict[str, li
     for _, side, k in landings:
         z += rise
         out[side][k] = replace(steps[side][k], z=z)
+    # the first and the last double support as long as the others: the human's may start
+    # and stop with the feet closer, which leaves no tread between them
+    lengths = []
+    for _, side, k in landings:
+        other = out["r" if side == "l" else "l"]
+        st = out[side][k]
+        under = [o for o in other if o.t_on <= st.t_on + 1e-9 <= o.t_off + 2e-9]
+        if under:
+            lengths.append(abs(st.u - under[-1].u))
+    if lengths:
+        typical = float(np.median(lengths))
+        if out[lead][0].u - out[trail][0].u < typical:
+            out[trail][0] = replace(out[trail][0], u=out[lead][0].u - typical)
+        last = {s: out[s][-1] for s in SIDES}
+        end_lead, end_trail = sorted(SIDES, key=lambda s: -last[s].t_on)
+        if len(out[end_lead]) > 1 and last[end_lead].u - last[end_trail].u < typical:
+            out[end_lead][-1] = replace(last[end_lead], u=last[end_trail].u + typical)
     return out

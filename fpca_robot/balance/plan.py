@@ -316,13 +316,18 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
     assert feet.tread is not None
     ground = support_ground(feet.tread, feet.stance)
     pelvis = np.column_stack([com_plan - (rot @ com_rel)[:2], pelvis_z + ground])
-    if any(st.z for side in SIDES for st in schedule.steps[side]):
-        # on stairs the pelvis stands as high as the stance legs reach, at most crouched
-        # over the support
-        reach_m = {s: (max_reach - REACH_MARGIN) * legs.legs[s].length for s in SIDES}
-        hips = {s: np.asarray(legs.legs[s].hip_point, dtype=np.float64) for s in SIDES}
-        pelvis[:, 2] = stair_pelvis_heights(ankle_w, feet.stance, pelvis[:, :2], rot, hips,
-                                            reach_m, pelvis[:, 2], fps)
+    stairs = any(st.z for side in SIDES for st in schedule.steps[side])
+    cap = pelvis[:, 2].copy()
+    reach_m = {s: (max_reach - REACH_MARGIN) * legs.legs[s].length for s in SIDES}
+    hips = {s: np.asarray(legs.legs[s].hip_point, dtype=np.float64) for s in SIDES}
+
+    def stair_heights() -> None:
+        # on stairs the pelvis stands as high as the legs reach, at most over the support
+        if stairs:
+            pelvis[:, 2] = stair_pelvis_heights(ankle_w, feet.stance, pelvis[:, :2], rot,
+                                                hips, reach_m, cap, fps)
+
+    stair_heights()
     eye = np.tile(np.eye(3), (n, 1, 1))
     for _ in range(max(iterations, 1)):
         for s in SIDES:
@@ -332,6 +337,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         rel = _torso_com(model, data, q, adr, torso)
         com_w = pelvis + rel @ rot.T
         pelvis[:, :2] += com_plan - com_w[:, :2]
+        stair_heights()
     # final legs for the last pelvis correction
     foot_err = 0.0
     reach = 0.0

@@ -227,7 +227,7 @@ def _erode(x: FloatArray, radius: int) -> FloatArray:
 def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_],
                          pelvis_xy: FloatArray, rot: FloatArray,
                          hips: dict[str, FloatArray], reach_m: dict[str, float],
-                         cap: FloatArray, fps: float, smooth_s: float = 0.1) -> FloatArray:
+                         cap: FloatArray, fps: float, smooth_s: float = 0.05) -> FloatArray:
     """Pelvis heights on stairs [m], shape (N,): as high as the stance legs reach.
 
     Each leg bounds the pelvis from above (the stance legs, and the swing leg, which

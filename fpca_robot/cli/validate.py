@@ -130,23 +130,32 @@ def run_validate(args: argparse.Namespace) -> int:
 def _frames(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     """(model, qpos (N, nq), t (N,)) to show: the kinematic replay or the physics."""
     from fpca_robot.robot.scene import prepare
+    from fpca_robot.validation.validate import terrain_model
     from sim import playback
     from sim.model import pelvis_height_on_floor
 
     config, traj = _load(args)
     prep = prepare(config, traj, where=str(args.trajectory))
+    model, choice = terrain_model(config, prep, args.terrain)
+    if choice.stairs is not None:
+        print(f"terrain: stairs, {choice.stairs.heights.size} treads", file=sys.stderr)
     if getattr(args, "physics", False):
-        standing = pelvis_height_on_floor(prep.model, config.standing_dict())
-        result = playback.play(prep.model, prep.t, prep.q, prep.joint_names,
-                               root_pos0=prep.root_pos[0], root_quat0=prep.root_quat[0],
-                               standing_height=standing, stop_on_fall=False)
+        stairs = choice.stairs
+        extra: dict[str, Any] = {} if stairs is None else {
+            "ground": lambda xy: float(stairs.height_at(xy)),
+            "start_z": float(prep.root_pos[0, 2]) + 1e-4, "q0": prep.q[0]}
+        standing = pelvis_height_on_floor(model, config.standing_dict())
+        result = playback.play(model, prep.t, prep.q,
+                               prep.joint_names, root_pos0=prep.root_pos[0],
+                               root_quat0=prep.root_quat[0], standing_height=standing,
+                               stop_on_fall=False, **extra)
         qpos, t = result.qpos, result.t
         if result.fell:
             print(f"physics: fell at t = {result.fell_at_s:.3f} s ({result.fall_reason})",
                   file=sys.stderr)
     else:
         qpos, t = prep.qpos, prep.t
-    return prep.model, qpos, t
+    return model, qpos, t
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -193,6 +202,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="robot trajectory (t, q, joint_names, fps[, root_pos, root_quat])")
     parser.add_argument("--robot", default="op3",
                         help="robot .toml file, or a name in configs/ (default: op3)")
+    parser.add_argument("--terrain", choices=("auto", "flat"), default="auto",
+                        help="auto (default): stairs built from the trajectory's own "
+                        "footfall heights where they differ by more than 15 mm, else the "
+                        "flat floor; flat: always the flat floor")
     add_calibration_option(parser)
 
 
@@ -222,10 +235,6 @@ def register(subparsers: Any) -> None:
                    "servo gain +-20 %%, softer foot contact) and report the fraction that "
                    "stays up")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations (0)")
-    p.add_argument("--terrain", choices=("auto", "flat"), default="auto",
-                   help="auto (default): stairs built from the trajectory's own footfall "
-                   "heights where they differ by more than 15 mm, else the flat floor; "
-                   "flat: always the flat floor")
     p.set_defaults(func=run_validate)
 
     r = subparsers.add_parser(

@@ -40,8 +40,9 @@ FLAT_THRESHOLD_M = 0.015
 """Footfall heights closer than this are one level [m] (about a third of the OP3's
 scaled stair rise, 4-5 cm, and above the height noise of its stance feet)."""
 
-EDGE_GAP_M = 0.005
-"""Distance from the feet on the lower tread to the riser [m]."""
+EDGE_GAP_M = 0.01
+"""Distance from the feet on the lower tread to the riser [m] (room for the servos' tracking
+error: a swing foot landing a few millimetres long must not stub its toe on the next riser)."""
 
 TREAD_EXTENT_M = 1.0
 """How far the first and the last tread reach beyond the footfalls [m]."""

@@ -35,7 +35,7 @@ from fpca_robot.validation.report import Thresholds, ValidationReport
 from fpca_robot.validation.terrain import TERRAIN_MODES, TerrainChoice, choose_terrain
 from fpca_robot.validation.walk import HOLD_S, MIN_CYCLES
 
-__all__ = ["perturbation_report", "validate_trajectory"]
+__all__ = ["perturbation_report", "terrain_model", "validate_trajectory"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
@@ -133,6 +133,21 @@ def validate_trajectory(config: RobotConfig, traj: Trajectory, *, physics: bool 
         unsupported_force_n=float(terms.residual_force.max(initial=0.0)),
         unsupported_moment_nm=float(terms.residual_moment.max(initial=0.0)),
         terrain=choice.to_json())
+
+
+def terrain_model(config: RobotConfig, prep: Prepared, mode: str, *,
+                  min_cycles: int = MIN_CYCLES) -> tuple[Any, TerrainChoice]:
+    """The scene a prepared trajectory is shown and played on, and the terrain chosen.
+
+    ``mode`` as in :func:`validate_trajectory`: ``"flat"`` or ``"auto"``.
+    """
+    from sim import kinematics
+
+    choice = _terrain(config, prep, kinematics.replay(prep.model, prep.qpos), mode,
+                      min_cycles)
+    if choice.stairs is None or config.scene_path is None:
+        return prep.model, choice
+    return terrain_scene(config.scene_path, choice.stairs), choice
 
 
 def _terrain(config: RobotConfig, prep: Prepared, rep: Any, mode: str,
