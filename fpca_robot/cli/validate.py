@@ -115,7 +115,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
             report = report.with_perturbation(perturbation_report(
                 config, traj, args.perturb, seed=args.seed, stabilizer=args.stabilizer,
-                hold_s=args.hold, where=str(args.trajectory)))
+                hold_s=args.hold, where=str(args.trajectory), terrain=args.terrain))
     text = json.dumps(json_ready(report.to_json()), indent=2, allow_nan=False)
     if args.json == "-":
         print(text)

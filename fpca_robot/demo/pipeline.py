@@ -258,9 +258,13 @@ def step_validate(state: DemoState) -> None:
             done[0] += n
             state.hooks.tick("validate", min(done[0], total), total)
 
+        # the stair step is judged on stairs from its own footfalls, the level gaits on
+        # the floor
         reports[name] = validate_trajectory(state.robot, traj, where=f"{name}.npz",
                                             progress=progress,
-                                            stabilizer=balanced(state, name)).to_json()
+                                            stabilizer=balanced(state, name),
+                                            terrain="auto" if name == "stair_step"
+                                            else "flat").to_json()
     passed = all(r["passed"] for r in reports.values())
     state.write_json("report", "report.json",
                      {"robot": state.robot.name, "passed": passed, "trajectories": reports})

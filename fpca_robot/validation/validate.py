@@ -239,12 +239,13 @@ def _physics(config: RobotConfig, prep: Prepared, th: Thresholds, *, stabilizer:
 def perturbation_report(config: RobotConfig, traj: Trajectory, n: int, *, seed: int = 0,
                         stabilizer: bool = False, hold_s: float = HOLD_S,
                         min_cycles: int = MIN_CYCLES, thresholds: Thresholds | None = None,
-                        where: str = "<trajectory>") -> dict[str, Any]:
+                        where: str = "<trajectory>", terrain: str = "flat") -> dict[str, Any]:
     """Physics playback on ``n`` perturbed models; the fraction that stays up.
 
     Each model has its masses (+-20 % per body), friction (+-30 %), servo gains (+-20 %
     per actuator) and foot contact stiffness (time constant up to x2) varied
-    (:func:`~fpca_robot.validation.walk.perturbed_model`), drawn from ``seed``.
+    (:func:`~fpca_robot.validation.walk.perturbed_model`), drawn from ``seed``; on the
+    terrain ``terrain`` chooses (:func:`validate_trajectory`).
 
     Returns:
         ``{"n", "seed", "stabilizer", "upright_fraction", "runs": [{perturbation...,
@@ -256,12 +257,13 @@ def perturbation_report(config: RobotConfig, traj: Trajectory, n: int, *, seed: 
         raise ConfigError(f"--perturb: {n} models; expected at least 1")
     th = thresholds or Thresholds()
     prep = prepare(config, traj, where=where)
+    base, choice = terrain_model(config, prep, terrain, min_cycles=min_cycles)
     rng = np.random.default_rng(seed)
     runs = []
     for _ in range(n):
-        model, params = perturbed_model(prep.model, rng)
+        model, params = perturbed_model(base, rng)
         phys, _ = _physics(config, prep, th, stabilizer=stabilizer, hold_s=hold_s,
-                           min_cycles=min_cycles, model=model)
+                           min_cycles=min_cycles, model=model, stairs=choice.stairs)
         runs.append({**params, **{k: phys[k] for k in ("upright_s", "duration_s", "steps",
                                                         "distance_m", "fell_at_s")}})
     up = sum(1 for r in runs if r["fell_at_s"] is None)
