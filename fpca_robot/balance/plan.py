@@ -262,7 +262,8 @@ def _torso_com(model: mujoco.MjModel, data: mujoco.MjData, q: FloatArray,
 def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
               q_style: FloatArray, q_start: FloatArray, *, fps: float, lift: float,
               margin: float, pelvis_z: float, ankle_z: float, preview_s: float,
-              iterations: int, compliance: bool = True, max_reach: float = 0.95) -> Plan:
+              iterations: int, compliance: bool = True, max_reach: float = 0.95,
+              zmp_shift: float = 0.0) -> Plan:
     """Plan the walk: feet, ZMP reference, preview-controlled CoM, pelvis and legs.
 
     Args:
@@ -282,6 +283,8 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         compliance: add the servo compliance offsets to the goals.
         max_reach: on stairs, the pelvis is as high as the stance legs reach within this
             share of their length (less :data:`REACH_MARGIN`).
+        zmp_shift: the single-support ZMP point this much further ahead of the stance
+            ankle [m] (up stairs: onto the tread, away from the edge the heel overhangs).
     """
     feet = feet_plan(schedule, fps, lift, sole_span(soles))
     n = feet.t.shape[0]
@@ -307,7 +310,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
     com_rel = _torso_com(model, data, q[:1], adr, torso)[0]
     # in single support the pelvis stands over the stance ankle: the legs reach as far
     # forward as back
-    forward = float(com_rel[0])
+    forward = float(com_rel[0]) + zmp_shift
     zmp_uv = zmp_reference(feet, soles, margin, forward=forward)
     zmp = schedule.to_world(zmp_uv[:, 0], zmp_uv[:, 1])
     z_c = pelvis_z + float(com_rel[2])
@@ -325,7 +328,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         # on stairs the pelvis stands as high as the legs reach, at most over the support
         if stairs:
             pelvis[:, 2] = stair_pelvis_heights(ankle_w, feet.stance, pelvis[:, :2], rot,
-                                                hips, reach_m, cap, fps)
+                                                hips, reach_m, cap, schedule.rise)
 
     stair_heights()
     eye = np.tile(np.eye(3), (n, 1, 1))

@@ -37,12 +37,29 @@ from fpca_robot.motion.kinematics import up_index
 from fpca_robot.motion.motion import Motion
 from fpca_robot.robot.terrain import EDGE_GAP_M, riser
 
-__all__ = ["LIFT_END", "MOVE_END", "STAIR_CROUCH_M", "motion_climb", "rise_per_step",
+__all__ = ["LIFT_END", "MOVE_END", "PELVIS_RISE_SHARE", "STAIR_CROUCH_M",
+           "STAIR_ZMP_MARGIN_M",
+           "STAIR_ZMP_SHIFT_M", "motion_climb",
+           "rise_per_step",
            "stair_heights", "stair_pelvis_heights", "stair_step_lengths", "stair_step_needed",
            "stair_swing",
            "support_ground"]
 
 FloatArray = NDArray[np.float64]
+
+PELVIS_RISE_SHARE = 0.3
+"""Least share of a single support in which the pelvis moves up (or down) by a rise on
+stairs (quasi-static: the cart-table ZMP assumes a CoM at a constant height)."""
+
+STAIR_ZMP_MARGIN_M = 0.02
+"""Least distance of the single-support ZMP point of a foot overhanging a step edge from
+that edge [m] (the tread's edge bounds the support polygon: a robot lagging a little
+behind its plan in physics must not tip over it)."""
+
+STAIR_ZMP_SHIFT_M = 0.012
+"""Up stairs, the single-support ZMP point lies this much further ahead of the stance
+ankle [m]: onto the tread, away from the edge the heel overhangs (and the steps can be
+that much shorter)."""
 
 LIFT_END = 0.15
 """Share of a stair swing spent lifting the foot straight up before it moves."""
@@ -96,13 +113,14 @@ def stair_step_needed(sole: tuple[float, float], forward: float, margin: float,
     Args:
         sole: the sole's ``(back, front)`` from the ankle [m].
         forward: the single-support ZMP point ahead of the ankle [m].
-        margin: the ZMP margin [m].
+        margin: the ZMP margin [m] (at least :data:`STAIR_ZMP_MARGIN_M`).
         rise: the rise per step [m] (its sign: up or down).
     """
     back, front = sole
+    m = max(margin, STAIR_ZMP_MARGIN_M)
     if rise > 0:
-        return front + EDGE_GAP_M - forward + margin
-    return forward + margin + EDGE_GAP_M - back
+        return front + EDGE_GAP_M - forward + m
+    return forward + m + EDGE_GAP_M - back
 
 
 def stair_step_lengths(schedule: SupportSchedule) -> FloatArray:
@@ -209,33 +227,31 @@ def support_ground(tread: dict[str, FloatArray], stance: NDArray[np.bool_]) -> F
     return np.asarray(out, dtype=np.float64)
 
 
-def _erode(x: FloatArray, radius: int) -> FloatArray:
-    """A smooth lower envelope of ``x``, nowhere above it.
-
-    A running minimum over ``2 radius + 1`` samples, then a running mean over ``radius``.
-    """
-    if radius < 1 or x.size < 2:
-        return x
-    padded = np.pad(x, radius, mode="edge")
-    low = np.array([padded[k:k + 2 * radius + 1].min() for k in range(x.size)])
-    a = max(radius // 2, 1)
-    kernel = np.ones(2 * a + 1) / (2 * a + 1)
-    return np.asarray(np.convolve(np.pad(low, a, mode="edge"), kernel, mode="valid"),
-                      dtype=np.float64)
+def _slope_limited(x: FloatArray, step: float) -> FloatArray:
+    """The highest path nowhere above ``x`` that changes by at most ``step`` a sample."""
+    out = np.asarray(x, dtype=np.float64).copy()
+    for k in range(1, out.size):
+        out[k] = min(out[k], out[k - 1] + step)
+    for k in range(out.size - 2, -1, -1):
+        out[k] = min(out[k], out[k + 1] + step)
+    return out
 
 
 def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_],
                          pelvis_xy: FloatArray, rot: FloatArray,
                          hips: dict[str, FloatArray], reach_m: dict[str, float],
-                         cap: FloatArray, fps: float, smooth_s: float = 0.05) -> FloatArray:
+                         cap: FloatArray, rise: float,
+                         share: float = PELVIS_RISE_SHARE) -> FloatArray:
     """Pelvis heights on stairs [m], shape (N,): as high as the stance legs reach.
 
     Each leg bounds the pelvis from above (the stance legs, and the swing leg, which
     must reach down to its next tread): its hip may be at most ``reach_m`` from the
     ankle point (:data:`~fpca_robot.balance.config.BalanceConfig.max_reach` of
     the leg's length, less a margin); ``cap`` (the crouched height over the support)
-    bounds it too. The bound is smoothed without rising above it (a running minimum
-    over ``smooth_s`` either side, then a running mean).
+    bounds it too. The pelvis then follows the highest path below the bound that rises
+    or falls by a rise in no less than ``share`` of the median single support (a sudden
+    rise of the body, as the swing foot leaves the lower tread, would tip the robot back
+    over the step edge).
 
     Args:
         ankles: ankle points in the world [m], ``{"l"|"r": (N, 3)}``.
@@ -246,8 +262,8 @@ def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_
         hips: each leg's hip point in the torso frame [m], ``{"l"|"r": (3,)}``.
         reach_m: each leg's longest hip-to-ankle distance [m].
         cap: highest pelvis allowed [m], shape (N,).
-        fps: sample rate [1/s].
-        smooth_s: smoothing radius [s].
+        rise: the rise per step [m].
+        share: least share of a single support the pelvis takes to move by a rise.
     """
     z = np.asarray(cap, dtype=np.float64).copy()
     for side in SIDES:
@@ -256,4 +272,9 @@ def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_
         room = np.sqrt(np.maximum(reach_m[side] ** 2 - (dxy ** 2).sum(axis=1), 0.0))
         bound = ankles[side][:, 2] - hip[2] + room
         z = np.minimum(z, bound)
-    return _erode(z, int(round(smooth_s * fps)))
+    single = stance.sum(axis=1) == 1
+    padded = np.concatenate([[False], single, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    lengths = edges[1::2] - edges[::2]
+    n_single = float(np.median(lengths)) if lengths.size else 1.0
+    return _slope_limited(z, abs(rise) / max(share * n_single, 1.0))

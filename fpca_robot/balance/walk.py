@@ -251,6 +251,7 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
     from fpca_robot.balance.plan import sole_span
     from fpca_robot.balance.stairs import (
         STAIR_CROUCH_M,
+        STAIR_ZMP_SHIFT_M,
         rise_per_step,
         stair_step_lengths,
         stair_step_needed,
@@ -280,10 +281,11 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
     crouch = STAIR_CROUCH_M if stairs else cfg.crouch_m
     v_max = robot.velocity_limits()
     factor, stride = max(min_factor, 1e-3), cfg.stride_scale
-    need = 0.0
+    need, shift = 0.0, 0.0
     if stairs:
         com_x = _standing_com_x(legs, q_stand)
-        need = stair_step_needed(sole_span(soles), com_x, cfg.zmp_margin_m, rise)
+        shift = STAIR_ZMP_SHIFT_M if rise > 0 else 0.0
+        need = stair_step_needed(sole_span(soles), com_x + shift, cfg.zmp_margin_m, rise)
     last = ""
     for _ in range(MAX_ATTEMPTS):
         pelvis_z = straight_z - crouch
@@ -307,7 +309,7 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                          lift=cfg.lift_m, margin=cfg.zmp_margin_m, pelvis_z=pelvis_z,
                          ankle_z=ankle_z, preview_s=cfg.preview_s,
                          iterations=cfg.com_iterations, compliance=cfg.compliance,
-                         max_reach=cfg.max_reach)
+                         max_reach=cfg.max_reach, zmp_shift=shift)
         goal = plan.q if plan.q_goal is None else plan.q_goal
         if stairs and (plan.foot_error_m > FOOT_TOLERANCE_M or plan.reach > cfg.max_reach):
             last = (f"with {1000 * rise:+.0f} mm rises and {1000 * need:.0f} mm steps the legs "

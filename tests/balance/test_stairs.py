@@ -25,9 +25,9 @@ def robot() -> RobotConfig:
 
 @pytest.fixture(scope="module")
 def upstairs(robot: RobotConfig) -> object:
-    """The built-in upstairs cycle, balanced over one cycle (fast; no torque scaling)."""
-    cfg = dataclasses.replace(balance_config(robot), cycles=1)
-    motion = generate_clip("upstairs", seed=0, clip_index=0, n_cycles=1, fps=30.0)
+    """The built-in upstairs cycle, balanced over two cycles (fast; no torque scaling)."""
+    cfg = dataclasses.replace(balance_config(robot), cycles=2)
+    motion = generate_clip("upstairs", seed=0, clip_index=0, n_cycles=1, fps=60.0)
     return balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
                              periodic=True, config=cfg)
 
@@ -59,7 +59,9 @@ def test_validate_on_the_motions_own_stairs_vs_flat(upstairs: object,
     ter = auto.to_json()["terrain"]
     assert ter["kind"] == "stairs" and ter["mode"] == "auto"
     np.testing.assert_allclose(ter["rises_m"], rise, atol=1e-3)
-    assert len(ter["rises_m"]) == upstairs.corrections["balance"]["footfalls"]  # type: ignore[attr-defined]
+    # one tread per footfall, the first double support on two
+    landings = upstairs.corrections["balance"]["footfalls"]    # type: ignore[attr-defined]
+    assert len(ter["rises_m"]) == landings + 1
     assert flat.to_json()["terrain"]["kind"] == "flat"
     # on its stairs the feet stand where they stand: no penetration, every stance found
     # (heights from the tread under each foot); on a flat floor the raised stances are
@@ -70,7 +72,7 @@ def test_validate_on_the_motions_own_stairs_vs_flat(upstairs: object,
         m = re.search(r"(\d+) stance phase", rep.check("foot_skating").detail)
         assert m is not None
         phases[name] = int(m.group(1))
-    assert phases["auto"] == upstairs.corrections["balance"]["footfalls"] + 2  # type: ignore[attr-defined]
+    assert phases["auto"] == landings + 2
     assert phases["flat"] < phases["auto"]
     assert auto.check("zmp_support").value >= 0.95
 
