@@ -22,6 +22,12 @@ From a :class:`~fpca_robot.balance.footsteps.SupportSchedule`:
 
 Arms and head keep the source trajectory's angles (its style), resampled to the pace.
 
+On stairs (footsteps with tread heights, :mod:`~fpca_robot.balance.stairs`) the stance
+feet stand on their treads, the swing foot goes over the step edges
+(:func:`~fpca_robot.balance.stairs.stair_swing`) and the pelvis height follows the legs'
+reach over the treads (:func:`~fpca_robot.balance.stairs.stair_pelvis_heights`); the ZMP
+plan stays 2-D.
+
 Units: positions [m], angles [rad], times [s].
 """
 
@@ -328,7 +334,7 @@ def plan_walk(schedule: SupportSchedule, legs: RobotLegs, soles: SoleBoxes,
         # on stairs the pelvis stands as high as the legs reach, at most over the support
         if stairs:
             pelvis[:, 2] = stair_pelvis_heights(ankle_w, feet.stance, pelvis[:, :2], rot,
-                                                hips, reach_m, cap, schedule.rise)
+                                                hips, reach_m, cap, schedule.rise, fps)
 
     stair_heights()
     eye = np.tile(np.eye(3), (n, 1, 1))

@@ -48,8 +48,8 @@ __all__ = ["LIFT_END", "MOVE_END", "PELVIS_RISE_SHARE", "STAIR_CROUCH_M",
 FloatArray = NDArray[np.float64]
 
 PELVIS_RISE_SHARE = 0.3
-"""Least share of a single support in which the pelvis moves up (or down) by a rise on
-stairs (quasi-static: the cart-table ZMP assumes a CoM at a constant height)."""
+"""Least share of a single support in which the pelvis rises by a rise on stairs
+(quasi-static: the cart-table ZMP assumes a CoM at a constant height)."""
 
 STAIR_ZMP_MARGIN_M = 0.02
 """Least distance of the single-support ZMP point of a foot overhanging a step edge from
@@ -227,31 +227,47 @@ def support_ground(tread: dict[str, FloatArray], stance: NDArray[np.bool_]) -> F
     return np.asarray(out, dtype=np.float64)
 
 
-def _slope_limited(x: FloatArray, step: float) -> FloatArray:
-    """The highest path nowhere above ``x`` that changes by at most ``step`` a sample."""
+def _erode(x: FloatArray, radius: int) -> FloatArray:
+    """A smooth lower envelope of ``x``, nowhere above it.
+
+    A running minimum over ``2 radius + 1`` samples, then a running mean over ``radius``.
+    """
+    if radius < 1 or x.size < 2:
+        return x
+    padded = np.pad(x, radius, mode="edge")
+    low = np.array([padded[k:k + 2 * radius + 1].min() for k in range(x.size)])
+    a = max(radius // 2, 1)
+    kernel = np.ones(2 * a + 1) / (2 * a + 1)
+    return np.asarray(np.convolve(np.pad(low, a, mode="edge"), kernel, mode="valid"),
+                      dtype=np.float64)
+
+
+def _rise_limited(x: FloatArray, step: float) -> FloatArray:
+    """The highest path nowhere above ``x`` that rises by at most ``step`` a sample."""
     out = np.asarray(x, dtype=np.float64).copy()
     for k in range(1, out.size):
         out[k] = min(out[k], out[k - 1] + step)
-    for k in range(out.size - 2, -1, -1):
-        out[k] = min(out[k], out[k + 1] + step)
     return out
 
 
 def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_],
                          pelvis_xy: FloatArray, rot: FloatArray,
                          hips: dict[str, FloatArray], reach_m: dict[str, float],
-                         cap: FloatArray, rise: float,
-                         share: float = PELVIS_RISE_SHARE) -> FloatArray:
+                         cap: FloatArray, rise: float, fps: float,
+                         share: float = PELVIS_RISE_SHARE,
+                         smooth_s: float = 0.05) -> FloatArray:
     """Pelvis heights on stairs [m], shape (N,): as high as the stance legs reach.
 
     Each leg bounds the pelvis from above (the stance legs, and the swing leg, which
     must reach down to its next tread): its hip may be at most ``reach_m`` from the
     ankle point (:data:`~fpca_robot.balance.config.BalanceConfig.max_reach` of
     the leg's length, less a margin); ``cap`` (the crouched height over the support)
-    bounds it too. The pelvis then follows the highest path below the bound that rises
-    or falls by a rise in no less than ``share`` of the median single support (a sudden
-    rise of the body, as the swing foot leaves the lower tread, would tip the robot back
-    over the step edge).
+    bounds it too. The bound is smoothed without rising above it (a running minimum over
+    ``smooth_s`` either side, then a running mean), and the pelvis rises by a rise in no
+    less than ``share`` of the median single support (a sudden lift of the body, as the
+    swing foot leaves the lower tread, tips the robot back over the step edge); it may
+    come down as fast as the bound does (going down, the swing leg must reach its
+    tread).
 
     Args:
         ankles: ankle points in the world [m], ``{"l"|"r": (N, 3)}``.
@@ -263,7 +279,9 @@ def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_
         reach_m: each leg's longest hip-to-ankle distance [m].
         cap: highest pelvis allowed [m], shape (N,).
         rise: the rise per step [m].
-        share: least share of a single support the pelvis takes to move by a rise.
+        fps: sample rate [1/s].
+        share: least share of a single support the pelvis takes to rise by a rise.
+        smooth_s: smoothing radius [s].
     """
     z = np.asarray(cap, dtype=np.float64).copy()
     for side in SIDES:
@@ -277,4 +295,5 @@ def stair_pelvis_heights(ankles: dict[str, FloatArray], stance: NDArray[np.bool_
     edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
     lengths = edges[1::2] - edges[::2]
     n_single = float(np.median(lengths)) if lengths.size else 1.0
-    return _slope_limited(z, abs(rise) / max(share * n_single, 1.0))
+    z = _erode(z, int(round(smooth_s * fps)))
+    return _rise_limited(z, abs(rise) / max(share * n_single, 1.0))

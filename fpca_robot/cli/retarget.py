@@ -53,7 +53,8 @@ peak_torque_after_nm, limit_nm, max_factor, evaluations, message}, output; with
 --balance also zmp_margin_mm (least planned ZMP margin inside the support polygon),
 stride_scale, speed_m_per_s and balance {zmp_margin_mm, stride_scale, speed_m_per_s,
 planned_distance_m, footfalls, pace_factor, duration_s, settle_s, heading, foot_error_mm,
-com_error_mm}.
+com_error_mm, crouch_m, stairs (null on level ground; on stairs {rise_m, motion_rise_m,
+rise_share, steps, step_length_m {min, max}})}.
 """
 
 
