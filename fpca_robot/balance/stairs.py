@@ -52,9 +52,9 @@ PELVIS_RISE_SHARE = 0.3
 (quasi-static: the cart-table ZMP assumes a CoM at a constant height)."""
 
 STAIR_ZMP_MARGIN_M = 0.02
-"""Least distance of the single-support ZMP point of a foot overhanging a step edge from
-that edge [m] (the tread's edge bounds the support polygon: a robot lagging a little
-behind its plan in physics must not tip over it)."""
+"""Up stairs, the least distance of the single-support ZMP point of a foot whose heel
+overhangs a step edge from that edge [m] (the tread's edge bounds the support polygon: a
+robot lagging a little behind its plan in physics must not tip over it)."""
 
 STAIR_ZMP_SHIFT_M = 0.012
 """Up stairs, the single-support ZMP point lies this much further ahead of the stance
@@ -113,14 +113,13 @@ def stair_step_needed(sole: tuple[float, float], forward: float, margin: float,
     Args:
         sole: the sole's ``(back, front)`` from the ankle [m].
         forward: the single-support ZMP point ahead of the ankle [m].
-        margin: the ZMP margin [m] (at least :data:`STAIR_ZMP_MARGIN_M`).
+        margin: the ZMP margin [m] (going up at least :data:`STAIR_ZMP_MARGIN_M`).
         rise: the rise per step [m] (its sign: up or down).
     """
     back, front = sole
-    m = max(margin, STAIR_ZMP_MARGIN_M)
     if rise > 0:
-        return front + EDGE_GAP_M - forward + m
-    return forward + m + EDGE_GAP_M - back
+        return front + EDGE_GAP_M - forward + max(margin, STAIR_ZMP_MARGIN_M)
+    return forward + margin + EDGE_GAP_M - back
 
 
 def stair_step_lengths(schedule: SupportSchedule) -> FloatArray:
