@@ -95,3 +95,16 @@ def test_swing_feet_clear_the_step_edges(upstairs: object, robot: RobotConfig) -
         # no sole corner ever below the tread under it (a toe in a riser, a heel on an edge)
         assert float((corners[..., 2] - under).min()) > -1e-3
     assert set(SIDES) == {"l", "r"}
+
+
+def test_balanced_upstairs_climbs_its_steps_in_physics(upstairs: object,
+                                                        robot: RobotConfig) -> None:
+    traj = upstairs.trajectory                                 # type: ignore[attr-defined]
+    rep = validate_trajectory(robot, traj, stabilizer=True, terrain="auto")
+    phys = rep.physics
+    assert phys is not None
+    stairs = phys["stairs"]
+    assert stairs["planned_steps"] == upstairs.corrections["balance"]["footfalls"] + 1  # type: ignore[attr-defined]
+    # every tread reached, standing on it
+    assert stairs["steps_climbed"] == stairs["planned_steps"]
+    assert phys["fell_at_s"] is None and rep.check("physics_upright").passed
