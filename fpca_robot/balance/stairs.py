@@ -51,12 +51,12 @@ PELVIS_RISE_SHARE = 0.3
 """Least share of a single support in which the pelvis rises by a rise on stairs
 (quasi-static: the cart-table ZMP assumes a CoM at a constant height)."""
 
-STAIR_ZMP_MARGIN_M = 0.02
+STAIR_ZMP_MARGIN_M = 0.03
 """Up stairs, the least distance of the single-support ZMP point of a foot whose heel
 overhangs a step edge from that edge [m] (the tread's edge bounds the support polygon: a
 robot lagging a little behind its plan in physics must not tip over it)."""
 
-STAIR_ZMP_SHIFT_M = 0.012
+STAIR_ZMP_SHIFT_M = 0.022
 """Up stairs, the single-support ZMP point lies this much further ahead of the stance
 ankle [m]: onto the tread, away from the edge the heel overhangs (and the steps can be
 that much shorter)."""

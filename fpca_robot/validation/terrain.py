@@ -206,7 +206,8 @@ def treads_reached(stairs: Staircase, replay: Replay, foot_load: ArrayLike,
     """Which treads the feet stood on in a physics playback.
 
     A foot stands on a tread while it carries at least ``share`` of the weight and its
-    lowest sole corner is within :data:`ON_TREAD_M` of the height of the tread under it.
+    lowest sole corner is within :data:`ON_TREAD_M` of the height of a tread under the
+    sole (a sole may overhang the tread's edge).
 
     Args:
         stairs: the staircase.
@@ -227,14 +228,19 @@ def treads_reached(stairs: Staircase, replay: Replay, foot_load: ArrayLike,
         corners = np.concatenate([replay.sole_corners[g] for g in foot.geoms
                                   if g in replay.sole_corners], axis=1)
         low = corners[:, :, 2].min(axis=1)
-        centre = corners[:, :, :2].mean(axis=1)
-        tread = stairs.tread_index(centre)
-        on = (load[:, i] >= share * weight_n) & \
-            (np.abs(low - stairs.heights[tread]) <= ON_TREAD_M)
-        idx = np.flatnonzero(on)
-        if idx.size:
-            best[i] = int(tread[idx].max())
-            first = int(tread[idx[0]])
+        # the treads under the sole (a sole may overhang an edge): the one at its height
+        idx = stairs.tread_index(corners[:, :, :2])
+        lo_idx, hi_idx = idx.min(axis=1), idx.max(axis=1)
+        loaded = load[:, i] >= share * weight_n
+        first: int | None = None
+        for k in np.flatnonzero(loaded):
+            levels = np.arange(lo_idx[k], hi_idx[k] + 1)
+            on = levels[np.abs(stairs.heights[levels] - low[k]) <= ON_TREAD_M]
+            if on.size:
+                tread = int(on.max())
+                first = tread if first is None else first
+                best[i] = tread if best[i] is None else max(best[i] or 0, tread)
+        if first is not None:
             start = first if start is None else min(start, first)
     reached = [b for b in best if b is not None]
     s0 = 0 if start is None else start
