@@ -46,7 +46,7 @@ def _playback(phys: dict[str, Any]) -> dict[str, Any]:
 def run_clip(family: str, index: int) -> dict[str, Any]:
     """Retarget, plan and validate one built-in stair clip (see the module docstring)."""
     robot = load_robot("op3")
-    motion = generate_clip(family, seed=0, clip_index=index, n_cycles=1, fps=30.0)
+    motion = generate_clip(family, seed=0, clip_index=index, n_cycles=1, fps=60.0)
     t0 = time.perf_counter()
     res = balanced_retarget(motion, robot, retarget(motion, robot, "ik", periodic=True),
                             periodic=True, torque_scale=True)
