@@ -24,14 +24,14 @@ Units: positions [m] (world, Z up), times [s].
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fpca_robot.errors import RetargetError
 
-__all__ = ["Footstep", "SupportSchedule", "support_schedule"]
+__all__ = ["Footstep", "SupportSchedule", "stair_heights", "support_schedule"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -59,6 +59,7 @@ class Footstep:
         t_off: when it lifts [s].
         u: position of the ankle point along the heading [m].
         v: position across it (left positive) [m].
+        z: height of the floor (the stair tread) the foot stands on [m].
     """
 
     side: str
@@ -66,6 +67,7 @@ class Footstep:
     t_off: float
     u: float
     v: float
+    z: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +85,7 @@ class SupportSchedule:
         source_fps: the source's frame rate [1/s].
         settle: still double support at each end [s].
         stride_scale: the factor on the stride.
+        rise: height change from each landing to the next on stairs [m] (0: level).
         frame_times: robot time of each kept source frame [s], shape (K,) (frame
             ``source_start + k``), increasing.
         phases: support phase of each kept frame step, shape (K - 1,): phase ``p`` is
@@ -129,6 +132,7 @@ class SupportSchedule:
                                np.arange(self.frame_times.shape[0], dtype=np.float64)))
         return np.asarray(self.phases[np.clip(k.astype(np.int64), 0,
                                               self.phases.shape[0] - 1)], dtype=np.int64)
+    rise: float = 0.0
 
     @property
     def n_footfalls(self) -> int:
@@ -164,8 +168,8 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
                      max_gap_s: float = MAX_GAP_S,
                      min_step_m: float = MIN_STEP_M,
                      min_step_share: float = MIN_STEP_SHARE,
-                     phase_factors: Sequence[float] | FloatArray | None = None
-                     ) -> SupportSchedule:
+                     phase_factors: Sequence[float] | FloatArray | None = None,
+                     rise: float = 0.0) -> SupportSchedule:
     """Footsteps and support phases on the robot's timeline.
 
     Args:
@@ -191,6 +195,10 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
             :attr:`SupportSchedule.phases`), multiplying ``factor``, shape (P,); default
             1 everywhere. The phases do not depend on the pace, so the count is that of
             a schedule made without them.
+        rise: stairs: every landing is this much higher than the one before [m]
+            (negative: down); the feet start and stop where they stand, the leading foot
+            of the first double support one rise above the trailing one (see
+            :func:`stair_heights`). 0: level ground.
 
     Raises:
         RetargetError: no frame with both feet down (a run or jog has none), more than
@@ -279,16 +287,58 @@ def support_schedule(stance: BoolArray, ankle_xy: FloatArray, root_xy: FloatArra
             out.append(Footstep(side, t_on, t_off, stride_scale * float(p @ heading),
                                 sign * 0.5 * step_width))
         steps[side] = out
-    # the feet start and stop side by side: at the start where the foot that lifts last
-    # stands (the leading one: the first swing is a half step), at the end where the foot
-    # that landed first stands (the trailing one: the last swing is a half step)
-    first = max(SIDES, key=lambda side: steps[side][0].t_off)
-    final = min(SIDES, key=lambda side: steps[side][-1].t_on)
-    for k, side_at in ((0, first), (-1, final)):
-        u = steps[side_at][k].u
-        for side in SIDES:
-            s = steps[side][k]
-            steps[side][k] = Footstep(side, s.t_on, s.t_off, u, s.v)
+    if rise:
+        steps = stair_heights(steps, rise)
+    else:
+        # the feet start and stop side by side: at the start where the foot that lifts last
+        # stands (the leading one: the first swing is a half step), at the end where the
+        # foot that landed first stands (the trailing one: the last swing is a half step)
+        first = max(SIDES, key=lambda side: steps[side][0].t_off)
+        final = min(SIDES, key=lambda side: steps[side][-1].t_on)
+        for k, side_at in ((0, first), (-1, final)):
+            u = steps[side_at][k].u
+            for side in SIDES:
+                s = steps[side][k]
+                steps[side][k] = Footstep(side, s.t_on, s.t_off, u, s.v)
     return SupportSchedule(steps, origin, heading, float(times[last]) + settle, factor,
                            start, stop, fps, settle, stride_scale, times, phases,
-                           factor * scale)
+                           factor * scale, rise)
+
+
+def stair_heights(steps: dict[str, list[Footstep]], rise: float) -> dict[str, list[Footstep]]:
+    """Footsteps with their tread heights, one rise per landing.
+
+    The two stances at the start: the trailing foot (behind along the heading) at 0, the
+    leading one at ``rise``; each later landing one ``rise`` above the landing before it.
+    The first and the last double support are made as long as the median of the others
+    (the trailing foot starts, the leading foot stops that far apart).
+    """
+    first = {s: steps[s][0] for s in SIDES}
+    trail, lead = sorted(SIDES, key=lambda s: first[s].u)
+    out = {s: list(steps[s]) for s in SIDES}
+    out[trail][0] = replace(first[trail], z=0.0)
+    out[lead][0] = replace(first[lead], z=rise)
+    landings = sorted(((st.t_on, s, k) for s in SIDES for k, st in enumerate(steps[s])
+                       if k > 0), key=lambda x: x[0])
+    z = rise
+    for _, side, k in landings:
+        z += rise
+        out[side][k] = replace(steps[side][k], z=z)
+    # the first and the last double support as long as the others: the human's may start
+    # and stop with the feet closer, which leaves no tread between them
+    lengths = []
+    for _, side, k in landings:
+        other = out["r" if side == "l" else "l"]
+        st = out[side][k]
+        under = [o for o in other if o.t_on <= st.t_on + 1e-9 <= o.t_off + 2e-9]
+        if under:
+            lengths.append(abs(st.u - under[-1].u))
+    if lengths:
+        typical = float(np.median(lengths))
+        if out[lead][0].u - out[trail][0].u < typical:
+            out[trail][0] = replace(out[trail][0], u=out[lead][0].u - typical)
+        last = {s: out[s][-1] for s in SIDES}
+        end_lead, end_trail = sorted(SIDES, key=lambda s: -last[s].t_on)
+        if len(out[end_lead]) > 1 and last[end_lead].u - last[end_trail].u < typical:
+            out[end_lead][-1] = replace(last[end_lead], u=last[end_trail].u + typical)
+    return out

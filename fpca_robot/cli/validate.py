@@ -31,6 +31,12 @@ checks (hard ones decide the exit status, soft ones warn):
 A trajectory without root_pos is replayed above the origin with its lowest sole on the
 floor ("root path: floor-fit").
 
+terrain (--terrain auto): the stance phases of the trajectory's feet along its root path
+give footfall heights; where they differ by more than 15 mm the scene gets stairs (one
+tread per level, each riser halfway between the feet on either side of it; a one-cycle
+trajectory's footfalls repeated for every cycle played), stance, floor penetration and
+ZMP are measured from the tread under each foot, and physics plays on the treads.
+
 exit status: 0 every hard check passed, 1 one failed, 2 bad input.
 
 examples:
@@ -39,6 +45,7 @@ examples:
   fpca-robot validate walk.npz --json - --no-physics   JSON on standard output
   fpca-robot validate walk.npz --stabilizer            closed-loop torso stabilizer
   fpca-robot validate walk.npz --stabilizer --perturb 20 --seed 1
+  fpca-robot validate upstairs.npz --stabilizer --terrain auto   on its own stairs
 
 JSON keys: robot, trajectory, frames, fps, duration_s, root_source, checks [{name, value,
 threshold, unit, passed, hard, op, detail, per_joint?}], passed, hard_failures, warnings,
@@ -46,7 +53,10 @@ fell_at_s, physics {fell, fell_at_s, fall_reason, max_tilt_deg, tracking_rmse_ra
 per_joint_rmse_rad, standing_height_m, sim_time_s, wall_time_s, realtime_factor,
 mujoco_warnings, upright_s, duration_s (motion and hold), motion_s, hold_s, steps
 (footfalls made in physics), distance_m (pelvis travel along the planned heading),
-planned_distance_m, distance_ratio, speed_m_per_s, periodic, cycles, stabilizer} or null,
+planned_distance_m, distance_ratio, speed_m_per_s, periodic, cycles, stabilizer, stairs
+(on stairs: {start_tread, last_tread, steps_climbed, planned_steps, last_tread_per_foot})}
+or null, terrain {mode, kind (flat or stairs), footfalls, note, treads, heights_m,
+rises_m, runs_m, edges_m, heading?},
 peak_torque_nm, stall_torque_nm, thresholds; with --perturb also perturbation {n, seed,
 stabilizer, upright_fraction, runs [{mass_total, friction, gain_min, gain_max, contact,
 upright_s, duration_s, steps, distance_m, fell_at_s}]}.
@@ -98,13 +108,14 @@ def run_validate(args: argparse.Namespace) -> int:
               file=sys.stderr) as bar:
         report = validate_trajectory(config, traj, physics=not args.no_physics,
                                      where=str(args.trajectory), progress=bar.update,
-                                     stabilizer=args.stabilizer, hold_s=args.hold)
+                                     stabilizer=args.stabilizer, hold_s=args.hold,
+                                     terrain=args.terrain)
         if args.perturb:
             from fpca_robot.validation.validate import perturbation_report
 
             report = report.with_perturbation(perturbation_report(
                 config, traj, args.perturb, seed=args.seed, stabilizer=args.stabilizer,
-                hold_s=args.hold, where=str(args.trajectory)))
+                hold_s=args.hold, where=str(args.trajectory), terrain=args.terrain))
     text = json.dumps(json_ready(report.to_json()), indent=2, allow_nan=False)
     if args.json == "-":
         print(text)
@@ -119,23 +130,32 @@ def run_validate(args: argparse.Namespace) -> int:
 def _frames(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     """(model, qpos (N, nq), t (N,)) to show: the kinematic replay or the physics."""
     from fpca_robot.robot.scene import prepare
+    from fpca_robot.validation.validate import terrain_model
     from sim import playback
     from sim.model import pelvis_height_on_floor
 
     config, traj = _load(args)
     prep = prepare(config, traj, where=str(args.trajectory))
+    model, choice = terrain_model(config, prep, args.terrain)
+    if choice.stairs is not None:
+        print(f"terrain: stairs, {choice.stairs.heights.size} treads", file=sys.stderr)
     if getattr(args, "physics", False):
-        standing = pelvis_height_on_floor(prep.model, config.standing_dict())
-        result = playback.play(prep.model, prep.t, prep.q, prep.joint_names,
-                               root_pos0=prep.root_pos[0], root_quat0=prep.root_quat[0],
-                               standing_height=standing, stop_on_fall=False)
+        stairs = choice.stairs
+        extra: dict[str, Any] = {} if stairs is None else {
+            "ground": lambda xy: float(stairs.height_at(xy)),
+            "start_z": float(prep.root_pos[0, 2]) + 1e-4, "q0": prep.q[0]}
+        standing = pelvis_height_on_floor(model, config.standing_dict())
+        result = playback.play(model, prep.t, prep.q,
+                               prep.joint_names, root_pos0=prep.root_pos[0],
+                               root_quat0=prep.root_quat[0], standing_height=standing,
+                               stop_on_fall=False, **extra)
         qpos, t = result.qpos, result.t
         if result.fell:
             print(f"physics: fell at t = {result.fell_at_s:.3f} s ({result.fall_reason})",
                   file=sys.stderr)
     else:
         qpos, t = prep.qpos, prep.t
-    return prep.model, qpos, t
+    return model, qpos, t
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -182,6 +202,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="robot trajectory (t, q, joint_names, fps[, root_pos, root_quat])")
     parser.add_argument("--robot", default="op3",
                         help="robot .toml file, or a name in configs/ (default: op3)")
+    parser.add_argument("--terrain", choices=("auto", "flat"), default="auto",
+                        help="auto (default): stairs built from the trajectory's own "
+                        "footfall heights where they differ by more than 15 mm, else the "
+                        "flat floor; flat: always the flat floor")
     add_calibration_option(parser)
 
 
