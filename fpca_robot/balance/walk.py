@@ -261,7 +261,8 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
         min_factor: the slowest start pace (time scale) to try.
         phase_factors: a further time scale per support phase, multiplying the pace
             (:func:`~fpca_robot.balance.footsteps.support_schedule`); default none. Given,
-            a phase where a joint is over its velocity limit is slowed alone.
+            a phase where a joint is over its velocity limit is slowed alone. Not used on
+            stairs (one pace for the whole climb).
         climb_m: the source's height change at robot scale [m] (per cycle when
             ``periodic``): stairs (:mod:`~fpca_robot.balance.stairs`) when the rise per
             footfall it gives exceeds
@@ -293,6 +294,12 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
     else:
         stance = _source_stance(robot, source, stairs=True)
     motion_rise = rise
+    if stairs:
+        # one pace for the whole climb: a single support paced faster than its neighbours
+        # swings the CoM further from the stance ankle, and a leg stepping up a rise has no
+        # reach to spare (measured: the built-in upstairs plans at 81 % of its rise with
+        # one pace; with a pace per phase no rise down to 40 % of it could be reached)
+        phase_factors = None
     ankles = _ankle_world(source, legs)
     facing = quat_to_matrix(source.root_quat[:1])[0][:2, 0]
     q_stand = robot.standing_q()

@@ -72,12 +72,17 @@ def _period(t: FloatArray) -> float:
 
 
 def _is_periodic(t: FloatArray, q: FloatArray, tol_rad: float = 0.05) -> bool:
-    """Whether a trajectory is one cycle: ends where it starts, and is moving there."""
+    """Whether a trajectory is one cycle: ends where it starts, and is moving there.
+
+    Moving means at least 0.05 rad/s and a third of the trajectory's median speed (its
+    fastest joint's, frame by frame): a walk that starts from a still stance, whose CoM
+    only begins to drift in the first frames, is no cycle.
+    """
     if q.shape[0] < 4:
         return False
     closes = float(np.abs(q[-1] - q[0]).max()) < tol_rad
-    dt = float(t[1] - t[0])
-    moving = float(np.abs(q[1] - q[0]).max()) / dt > 0.05
+    speed = np.abs(np.diff(q, axis=0)).max(axis=1) / np.diff(t)
+    moving = float(speed[0]) > max(0.05, float(np.median(speed)) / 3.0)
     spans = float(np.ptp(q, axis=0).max()) > 0.1
     return closes and moving and spans
 
