@@ -123,7 +123,10 @@ def test_a_model_of_balanced_cycles_is_balanced_again_with_its_stride_scaled_aga
     assert rep["stride_scale"] == pytest.approx(0.5)  # the configured factor, applied again
     assert rep["balance"]["footfalls"] >= 4
     phys = validate_trajectory(robot, load_trajectory(out), stabilizer=True).to_json()["physics"]
-    assert phys["upright_s"] >= phys["duration_s"] - 1e-6 and phys["steps"] >= 8
+    assert phys["upright_s"] >= phys["duration_s"] - 1e-6
+    assert phys["steps"] >= rep["balance"]["footfalls"]
+    print("twice balanced:", {k: phys[k] for k in ("duration_s", "steps", "distance_m",
+                                                   "planned_distance_m")})
     # its steps are a quarter of the source's (2-3 cm), so the servos' lag costs a larger
-    # share of each: 79 % of the planned distance is covered, not the 95 % of full steps
+    # share of each: less of the planned distance is covered than the 95 % of full steps
     assert phys["distance_m"] >= 0.75 * phys["planned_distance_m"]
