@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from robot_walk_model import ik_walk_model
 
 from fpca_robot.cli import main
 from fpca_robot.robot import load_robot
@@ -23,17 +24,7 @@ def robot() -> RobotConfig:
 @pytest.fixture(scope="module")
 def walk_model(tmp_path_factory: pytest.TempPathFactory, robot: RobotConfig) -> Path:
     """A robot model of four built-in walk cycles retargeted by foot IK (not balanced)."""
-    from fpca_robot.demo.family import generate_clip
-    from fpca_robot.model.robot_file import save_robot_model
-    from fpca_robot.model.robot_model import RobotMotionModel
-    from fpca_robot.retarget import retarget
-
-    trajs = [retarget(generate_clip("walk", seed=0, clip_index=i, n_cycles=1, fps=30.0),
-                      robot, "ik", periodic=True).trajectory for i in range(4)]
-    path = tmp_path_factory.mktemp("robot_walk_model") / "walk_robot.npz"
-    save_robot_model(RobotMotionModel.fit_trajectories(
-        trajs, names=[f"walk_{i:03d}" for i in range(4)], n_components=2), path)
-    return path
+    return ik_walk_model(tmp_path_factory.mktemp("robot_walk_model"), robot)
 
 
 def test_sweep_balance_reports_the_plan_per_point(walk_model: Path, tmp_path: Path,
