@@ -49,7 +49,7 @@ The synthesized walk is retargeted with balance (--balance), validated with the
 stabilizer and streamed on the free robot (no stand) with the stabilizer reading the
 emulated IMU (OpenCR, ID 200) over the bus, always on the emulated clock (lockstep).
 The walk-to-jog is not balanced: the jog has flight phases, which a quasi-static walk on
-flat feet cannot have; the stair step needs stairs under it. A trajectory that
+flat feet cannot have; a single key-pose stair step is not re-planned. A trajectory that
 validation says would fall is streamed with the twin's torso on a stand.
 
 examples:

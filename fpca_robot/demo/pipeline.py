@@ -64,8 +64,9 @@ NOT_BALANCED = {
     "walk_to_jog": "not balanced: the jog has flight phases (neither foot on the floor); a "
                    "quasi-static walk on flat feet cannot fly, so it is not feasible on the "
                    "free robot and is streamed with the torso on a stand",
-    "stair_step": "not balanced: a stair step needs stairs under it (this demo validates "
-                  "on a flat floor)",
+    "stair_step": "not balanced: a single key-pose stair step is not re-planned (stair "
+                  "cycles are, on their own stairs); validated on the terrain its own "
+                  "footfalls give",
 }
 """Why a demo motion is not retargeted with balance, said in the summary."""
 
