@@ -91,7 +91,8 @@ class SupportSchedule:
         phases: support phase of each kept frame step, shape (K - 1,): phase ``p`` is
             the ``p``-th run of steps with the same feet down (single or double support).
         phase_factors: the time scale of each phase, shape (P,) (``factor`` times the
-            per-phase factors asked for).
+            per-phase factors asked for); empty where the walk keeps one pace
+            throughout (a climb), so there is nothing to pace phase by phase.
     """
 
     steps: dict[str, list[Footstep]]

@@ -21,7 +21,7 @@ Units: positions [m], angles [rad], times [s], margins [mm] where named so.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -328,6 +328,9 @@ def balance_walk(source: Trajectory, robot: RobotConfig, legs: RobotLegs,
                                     min_double_s=max(cfg.min_double_support_s, STAIR_DOUBLE_S)
                                     if stairs else cfg.min_double_support_s,
                                     phase_factors=phase_factors, rise=rise)
+        if stairs:
+            # one pace, so the pacing has no phases to re-plan (it stops after one pass)
+            schedule = replace(schedule, phase_factors=np.zeros(0))
         if stairs:
             shortest = float(stair_step_lengths(schedule).min())
             if shortest < need - 1e-4:
