@@ -6,11 +6,11 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from imu_bus import imu_bus
 
 from hw.bus import DynamixelBus
 from hw.emulator import VirtualBus
 from hw.imu import ImuReader, ImuSample
-from hw.opencr import OpenCrEmulator
 from hw.ports import EmulatedPortHandler
 from hw.streamer import GoalCorrection, StreamConfig, Streamer, StreamStats
 from hw.units import ServoGroup, ServoSpec
@@ -22,15 +22,6 @@ GROUP = ServoGroup([
 ])
 pytestmark = pytest.mark.usefixtures("no_bus_left_open")
 
-
-def _bus() -> tuple[VirtualBus, OpenCrEmulator]:
-    vbus = VirtualBus()
-    for spec in GROUP.specs:
-        vbus.add_servo(spec.servo_id)
-    board = OpenCrEmulator()
-    vbus.add_device(board)
-    board.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665), (0.0, 0.2, 0.0))
-    return vbus, board
 
 
 def _stream(vbus: VirtualBus, correct: GoalCorrection,
@@ -46,7 +37,7 @@ def _stream(vbus: VirtualBus, correct: GoalCorrection,
 
 
 def test_corrections_from_the_imu_pass_the_guard() -> None:
-    vbus, _ = _bus()
+    vbus, _ = imu_bus(GROUP, (0.0, 0.2, 0.0))
     seen: list[tuple[float | None, float | None]] = []
 
     def correct(t: float | None, goal: np.ndarray, imu: ImuSample | None) -> np.ndarray:
@@ -66,7 +57,7 @@ def test_corrections_from_the_imu_pass_the_guard() -> None:
 
 
 def test_a_lost_imu_stops_with_imu_lost_and_holds() -> None:
-    vbus, board = _bus()
+    vbus, board = imu_bus(GROUP, (0.0, 0.2, 0.0))
 
     def unplug(k: int) -> None:
         if k == 60:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from imu_bus import imu_bus
 
 from hw.bus import DynamixelBus
 from hw.emulator import VirtualBus
@@ -22,15 +23,6 @@ GROUP = ServoGroup([
 ])
 pytestmark = pytest.mark.usefixtures("no_bus_left_open")
 
-
-def _bus() -> tuple[VirtualBus, OpenCrEmulator]:
-    vbus = VirtualBus()
-    for spec in GROUP.specs:
-        vbus.add_servo(spec.servo_id)
-    board = OpenCrEmulator()
-    vbus.add_device(board)
-    board.set_imu((0.0, 0.0, 0.0), (0.0, 0.0, 9.80665))
-    return vbus, board
 
 
 def _stream(vbus: VirtualBus, board: OpenCrEmulator, tip_at: int, rpy: tuple[float, ...],
@@ -59,7 +51,7 @@ def test_tilt_of_a_reading_combines_roll_and_pitch() -> None:
 
 
 def test_a_fall_stops_the_stream_with_torque_off_at_once() -> None:
-    vbus, board = _bus()
+    vbus, board = imu_bus(GROUP)
     stats = _stream(vbus, board, tip_at=80, rpy=(0.0, math.radians(60.0), 0.0))
     assert stats.stopped_reason is StopReason.FALLEN and str(stats.stopped_reason) == "fallen"
     assert not stats.stopped_reason.clean
@@ -76,11 +68,11 @@ def test_a_fall_stops_the_stream_with_torque_off_at_once() -> None:
 
 
 def test_a_tilt_inside_the_limit_or_no_limit_completes() -> None:
-    vbus, board = _bus()
+    vbus, board = imu_bus(GROUP)
     stats = _stream(vbus, board, tip_at=50, rpy=(math.radians(20.0), math.radians(20.0), 0.0))
     assert stats.stopped_reason == "completed"
     assert stats.max_tilt_deg == pytest.approx(28.0, abs=0.3)
-    vbus, board = _bus()
+    vbus, board = imu_bus(GROUP)
     stats = _stream(vbus, board, tip_at=50, rpy=(0.0, math.radians(80.0), 0.0),
                     max_tilt_deg=None)
     assert stats.stopped_reason == "completed" and stats.max_tilt_deg > 79.0
