@@ -80,16 +80,9 @@ def torque_ratios(robot: RobotConfig, traj: Trajectory) -> FloatArray:
     :func:`~fpca_robot.retarget.torque_scale.peak_torque` compute it (the config's scene,
     stance from contact kinematics, :func:`sim.torques.joint_torque_terms`).
     """
-    from fpca_robot.robot.scene import prepare
-    from fpca_robot.validation.stance import foot_stance
-    from sim import kinematics, torques
+    from fpca_robot.retarget.torque_scale import joint_torques
 
-    prep = prepare(robot, traj, where="<balanced trajectory>")
-    rep = kinematics.replay(prep.model, prep.qpos, contacts=True)
-    stance = foot_stance(rep, prep.t)
-    tau = torques.joint_torque_terms(prep.model, prep.qpos, prep.t, prep.joint_names,
-                                     stance=stance).torque
-    limit = np.broadcast_to(robot.torque_limits(), (tau.shape[1],))
+    tau, limit, _ = joint_torques(robot, traj, where="<balanced trajectory>")
     return np.asarray((np.abs(tau) / limit).max(axis=1), dtype=np.float64)
 
 

@@ -23,7 +23,8 @@ from fpca_robot.errors import RetargetError
 from fpca_robot.robot.config import RobotConfig
 from fpca_robot.robot.trajectory import Trajectory
 
-__all__ = ["MAX_SLOWDOWN", "PeakTorque", "TorqueScaling", "peak_torque", "torque_time_scale"]
+__all__ = ["MAX_SLOWDOWN", "PeakTorque", "TorqueScaling", "joint_torques", "peak_torque",
+           "torque_time_scale"]
 
 MAX_SLOWDOWN = 4.0
 """Default largest further slow-down tried [-]."""
@@ -85,6 +86,39 @@ class TorqueScaling:
             "message": self.message}
 
 
+def joint_torques(robot: RobotConfig, traj: Trajectory, *,
+                  where: str = "<retargeted trajectory>"
+                  ) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Inverse-dynamics joint torques of a trajectory, as ``validate``'s check computes them.
+
+    The config's scene, stance from contact kinematics, :func:`sim.torques.joint_torque_terms`.
+
+    Args:
+        robot: the robot config (with a scene).
+        traj: the trajectory.
+        where: the trajectory's name, for messages.
+
+    Returns:
+        ``(torque, limit, joint_names)``: torques [N m], shape (N, J); each joint's torque
+        limit [N m], shape (J,); the joints' names.
+
+    Raises:
+        ConfigError: the config names no scene.
+        TrajectoryFileError: the trajectory's joints are not the robot's.
+    """
+    from fpca_robot.robot.scene import prepare
+    from fpca_robot.validation.stance import foot_stance
+    from sim import kinematics, torques
+
+    prep = prepare(robot, traj, where=where)
+    rep = kinematics.replay(prep.model, prep.qpos, contacts=True)
+    stance = foot_stance(rep, prep.t)
+    tau = torques.joint_torque_terms(prep.model, prep.qpos, prep.t, prep.joint_names,
+                                     stance=stance).torque
+    limit = np.broadcast_to(robot.torque_limits(), (tau.shape[1],))
+    return tau, limit, list(prep.joint_names)
+
+
 def peak_torque(robot: RobotConfig, traj: Trajectory) -> PeakTorque:
     """Peak inverse-dynamics joint torque against the limits, as ``validate`` checks it.
 
@@ -99,20 +133,10 @@ def peak_torque(robot: RobotConfig, traj: Trajectory) -> PeakTorque:
         ConfigError: the config names no scene.
         TrajectoryFileError: the trajectory's joints are not the robot's.
     """
-    from fpca_robot.robot.scene import prepare
-    from fpca_robot.validation.stance import foot_stance
-    from sim import kinematics, torques
-
-    prep = prepare(robot, traj, where="<retargeted trajectory>")
-    rep = kinematics.replay(prep.model, prep.qpos, contacts=True)
-    stance = foot_stance(rep, prep.t)
-    tau = torques.joint_torque_terms(prep.model, prep.qpos, prep.t, prep.joint_names,
-                                     stance=stance).torque
-    limit = np.broadcast_to(robot.torque_limits(), (tau.shape[1],))
+    tau, limit, names = joint_torques(robot, traj)
     peak = np.abs(tau).max(axis=0)
     j = int(np.argmax(peak / limit))
-    return PeakTorque(float(peak[j] / limit[j]), prep.joint_names[j], float(peak[j]),
-                      float(limit[j]))
+    return PeakTorque(float(peak[j] / limit[j]), names[j], float(peak[j]), float(limit[j]))
 
 
 def torque_time_scale(build: Build, robot: RobotConfig, *,
